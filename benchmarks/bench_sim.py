@@ -1,0 +1,91 @@
+"""Real-time factor of the simulated robot under the 100 Hz control loop.
+
+Two episodes, run side by side in one process:
+  free     the arm follows a smooth low-speed joint trajectory from `home` (peak 0.3 rad/s
+           per joint, sim.check.smooth_joint_motion) while the manual-contact generator pushes on the sphere;
+  sliding  the sphere is pressed ~2 mm into the steel plate and slid along a 0.2 m line at
+           20 mm/s, back and forth (setpoints by damped-least-squares IK, computed up front).
+The loop is what a recipe does: read state, compute setpoint, send it, step, keep a row.
+
+    python benchmarks/bench_sim.py [--seconds 60] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+
+from ftcollect.planners import solve_ik
+from ftcollect.robots import Plate, RobotModel, SceneConfig
+from ftcollect.sim import ManualContactGenerator, SimRobot
+from ftcollect.sim.check import smooth_joint_motion
+
+
+def sliding_trajectory(model: RobotModel, n: int, dt: float, depth: float = 0.002) -> np.ndarray:
+    """Joint setpoints putting the sphere centre on a line above the plate, tool pointing down."""
+    plate = model.scene.plate
+    radius = 0.025
+    t = np.arange(n) * dt
+    # 1 s descent from 3 mm above the plate to `depth` into it, then the stroke
+    z = plate.pos[2] + radius + np.interp(t, [0.0, 1.0], [0.003, -depth])
+    s = np.clip(t - 1.0, 0.0, None)
+    y = 0.1 * np.sin(2 * np.pi * s * 0.02 / (4 * 0.1))      # 20 mm/s along a 0.2 m stroke
+    down = np.diag([1.0, -1.0, -1.0])                       # tool z pointing down
+    q = model.home()
+    out = np.empty((n, 6))
+    for k in range(n):
+        q = solve_ik(model, "tool_tip", down, np.array([plate.pos[0], plate.pos[1] + y[k], z[k]]), q)
+        out[k] = q
+    return out
+
+
+def run(model: RobotModel, setpoints: np.ndarray, hand, start: np.ndarray) -> tuple[float, int, int]:
+    robot = SimRobot(model, seed=1, hand=hand, start=start)
+    rows = []
+    with robot:
+        begin = time.perf_counter()
+        state = robot.read_state()
+        for q in setpoints:
+            robot.send_setpoint(q)
+            robot.step()
+            state = robot.read_state()
+            rows.append(state)
+        wall = time.perf_counter() - begin
+    return len(setpoints) * robot.control_period / wall, robot.contact_periods, len(rows)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per episode")
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    dt = 0.01
+    n = int(args.seconds / dt)
+
+    free_model = RobotModel.load(SceneConfig(tool="sphere50"))
+    slide_model = RobotModel.load(SceneConfig(tool="sphere50", plate=Plate()))
+    free_q = smooth_joint_motion(free_model.home(), n, dt, peak_velocity=0.3, seed=7,
+                                 limits=free_model.position_limits)
+    slide_q = sliding_trajectory(slide_model, n, dt)
+
+    results: dict[str, list[float]] = {"free": [], "sliding": []}
+    contact = {}
+    for _ in range(args.repeats):
+        rtf, c, _ = run(free_model, free_q, ManualContactGenerator(seed=3), free_model.home())
+        results["free"].append(rtf)
+        contact["free"] = c
+        rtf, c, _ = run(slide_model, slide_q[1:], None, slide_q[0])
+        results["sliding"].append(rtf)
+        contact["sliding"] = c
+    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    for name, values in results.items():
+        print(f"{name:8s} real-time factor: median {np.median(values):6.1f}x  "
+              f"(runs {', '.join(f'{v:.1f}' for v in values)}; {args.seconds:g} s simulated, "
+              f"contact detection on in {contact[name]}/{n} periods)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,74 @@
+"""The Robot protocol: what every recipe drives, simulated or real.
+
+A robot takes joint position setpoints once per control period and reports what a real
+industrial controller reports: measured joint positions, one motor current per axis and,
+when a wrist sensor is mounted, the raw F/T reading. Nothing else: velocities and
+accelerations are derived downstream, the true external wrench is a simulator-only extra
+(`SimRobot.truth()`), and recipes never ask which backend they drive.
+
+The tick, as every recipe runs it::
+
+    with robot:                      # connect() ... close()
+        state = robot.read_state()
+        while running:
+            q_des = policy(state)
+            robot.send_setpoint(q_des)
+            robot.step()             # one control period passes (sim: physics; real: wait)
+            state = robot.read_state()
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class RobotState:
+    """One sample of what the controller reports.
+
+    stamp: s on the robot's clock. position: (n,) rad, encoder-quantized. current: (n,) A,
+    motor currents. wrench: (6,) raw F/T reading [Fx Fy Fz N, Tx Ty Tz Nm] in the sensor
+    frame, tool weight included, or None when no sensor is mounted.
+    """
+
+    stamp: float
+    position: np.ndarray
+    current: np.ndarray
+    wrench: np.ndarray | None
+
+
+@runtime_checkable
+class Robot(Protocol):
+    """A position-controlled arm streaming setpoints at a fixed control period."""
+
+    joint_names: tuple[str, ...]
+    control_period: float            # s
+    position_limits: np.ndarray      # (n, 2) rad
+    velocity_limits: np.ndarray      # (n,) rad/s
+
+    def connect(self) -> None:
+        """Open the connection (or reset the simulation) and take the first sample."""
+
+    def read_state(self) -> RobotState:
+        """The latest sample, taken at the end of the last control period."""
+
+    def send_setpoint(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        """Command the joint positions (rad) to reach at the end of the next period.
+
+        velocity (rad/s) is the feed-forward velocity at that instant; without it the
+        servo uses the setpoint's finite difference. Raises SetpointError for a setpoint
+        beyond a joint's position limits or one that needs more than its velocity limit.
+        """
+
+    def step(self) -> None:
+        """Let one control period pass (the simulator integrates it; a real robot waits)."""
+
+    def close(self) -> None:
+        """Stop streaming and release the robot. Safe to call twice."""
+
+    def __enter__(self) -> Robot: ...
+
+    def __exit__(self, *exc: object) -> None: ...

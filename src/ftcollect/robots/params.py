@@ -1,0 +1,139 @@
+"""Robot and sensor parameters read from the TOML files of a robot description directory."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftcollect.errors import RobotDescriptionError
+from ftcollect.robots.scene import data_path
+
+
+def _read_toml(*parts: str) -> dict:
+    path = data_path(*parts)
+    if not path.is_file():
+        raise RobotDescriptionError(
+            f"parameter file {'/'.join(parts)} is missing; robots ship as directories under "
+            "ftcollect/robots/ with params.toml beside the MJCF")
+    try:
+        return tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotDescriptionError(f"{'/'.join(parts)} is not valid TOML: {exc}") from exc
+
+
+def _vec(table: dict, key: str, n: int, where: str) -> np.ndarray:
+    value = table.get(key)
+    arr = np.asarray(value if isinstance(value, list) else [value] * n, dtype=float)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise RobotDescriptionError(f"{where}: '{key}' must be a number or a list of {n} numbers, "
+                                    f"got {value!r}")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Per-joint drive and motor-current model parameters (arrays of shape (n,))."""
+
+    gear_ratio: np.ndarray
+    torque_constant: np.ndarray        # Nm/A, joint side
+    rated_current: np.ndarray          # A
+    current_lsb: float                 # A
+    current_noise: np.ndarray          # A, std
+    encoder_lsb: np.ndarray            # rad, joint side
+    coulomb: np.ndarray                # Nm
+    stribeck: np.ndarray               # Nm, excess at zero speed
+    stribeck_velocity: np.ndarray      # rad/s
+    smoothing_velocity: float          # rad/s
+    viscous: np.ndarray                # Nm s/rad
+    load_coefficient: np.ndarray       # Nm per Nm of transmitted torque
+    hysteresis_widths: np.ndarray      # (m,) rad
+    hysteresis_stiffness: np.ndarray   # (n, m) Nm/rad
+    ripple_amplitude: np.ndarray       # Nm
+    ripple_per_motor_rev: float
+
+    @property
+    def hysteresis_amplitude(self) -> np.ndarray:
+        """Saturated torque of each joint's Maxwell-slip bank (Nm)."""
+        return self.hysteresis_stiffness @ self.hysteresis_widths
+
+
+@dataclass(frozen=True)
+class RobotParams:
+    name: str
+    mjcf: str
+    joint_names: tuple[str, ...]
+    flange_site: str
+    control_period: float
+    velocity_limit: np.ndarray         # rad/s
+    acceleration_limit: np.ndarray     # rad/s^2
+    drive: DriveParams
+    source_text: str                   # the file as read, for the model hash
+
+    @classmethod
+    def load(cls, robot: str) -> RobotParams:
+        raw = _read_toml(robot, "params.toml")
+        where = f"{robot}/params.toml"
+        try:
+            r, lim, drv, fr, hy, rp = (raw[k] for k in
+                                      ("robot", "limits", "drive", "friction", "hysteresis", "ripple"))
+        except KeyError as exc:
+            raise RobotDescriptionError(f"{where} lacks the [{exc.args[0]}] table") from exc
+        names = tuple(r["joint_names"])
+        n = len(names)
+        gear = _vec(drv, "gear_ratio", n, where)
+        coulomb = _vec(fr, "coulomb", n, where)
+        widths = np.asarray(hy["widths"], dtype=float)
+        # equal share of the bank's saturated torque per element: k_i * width_i = A / m
+        amplitude = _vec(hy, "amplitude", n, where) * coulomb
+        stiffness = amplitude[:, None] / (len(widths) * widths[None, :])
+        rated = _vec(drv, "rated_current", n, where)
+        drive = DriveParams(
+            gear_ratio=gear,
+            torque_constant=_vec(drv, "torque_constant", n, where),
+            rated_current=rated,
+            current_lsb=float(drv["current_lsb"]),
+            current_noise=_vec(drv, "current_noise", n, where) * rated,
+            encoder_lsb=2 * np.pi / (float(drv["encoder_counts_per_motor_rev"]) * gear),
+            coulomb=coulomb,
+            stribeck=_vec(fr, "stribeck_excess", n, where) * coulomb,
+            stribeck_velocity=_vec(fr, "stribeck_velocity", n, where),
+            smoothing_velocity=float(fr["smoothing_velocity"]),
+            viscous=_vec(fr, "viscous", n, where),
+            load_coefficient=_vec(fr, "load_coefficient", n, where),
+            hysteresis_widths=widths,
+            hysteresis_stiffness=stiffness,
+            ripple_amplitude=_vec(rp, "amplitude", n, where),
+            ripple_per_motor_rev=float(rp["per_motor_rev"]),
+        )
+        return cls(
+            name=r["name"], mjcf=r["mjcf"], joint_names=names, flange_site=r["flange_site"],
+            control_period=float(r["control_period"]),
+            velocity_limit=_vec(lim, "velocity", n, where),
+            acceleration_limit=_vec(lim, "acceleration", n, where),
+            drive=drive, source_text=data_path(robot, "params.toml").read_text(),
+        )
+
+
+@dataclass(frozen=True)
+class FTSensorParams:
+    """Signal model of a wrist F/T sensor; per-axis values ordered Fx Fy Fz Tx Ty Tz."""
+
+    name: str
+    range: np.ndarray       # (6,) N, Nm
+    lsb: np.ndarray         # (6,)
+    noise: np.ndarray       # (6,) std
+    bias: np.ndarray        # (6,) half-width of the uniform bias drawn at connect
+
+    @classmethod
+    def load(cls, name: str = "ft300") -> FTSensorParams:
+        s = _read_toml("tools", f"{name}.toml")["sensor"]
+
+        def pair(force: str, torque: str) -> np.ndarray:
+            return np.array([s[force]] * 3 + [s[torque]] * 3, dtype=float)
+
+        return cls(name=s["name"], range=pair("force_range", "torque_range"),
+                   lsb=pair("force_lsb", "torque_lsb"), noise=pair("force_noise", "torque_noise"),
+                   bias=pair("force_bias", "torque_bias"))

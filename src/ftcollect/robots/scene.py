@@ -1,0 +1,248 @@
+"""Scene composition: robot + F/T sensor + tool + table + fixtures, as one MJCF.
+
+The composed scene is the physics of the simulator and the collision model of the planner
+(and, for a real robot, of its planner only). Everything is placed by a `SceneConfig`;
+the composition is deterministic, so the same config gives the same XML and model hash.
+
+Contact groups (contype/conaffinity bits): robot links and the sensor housing are 1,
+fixtures 2, tool geoms 4. Robot links collide with each other and with fixtures; tool geoms
+collide with robot links dynamically and with fixtures only through explicit <pair>s, so
+that every tool/fixture pair carries its own contact parameters (stiff for the pin in the
+hole, soft for a sphere sliding on the plate; see vs060.md).
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from importlib import resources
+from typing import Literal
+
+from ftcollect.errors import RobotDescriptionError
+
+ToolName = Literal["sphere50", "pin20"]
+FixtureKind = Literal["table", "plate", "hole"]
+TOOLS: tuple[str, ...] = ("sphere50", "pin20")
+
+
+@dataclass(frozen=True)
+class ContactParams:
+    """MuJoCo contact parameters of one tool/fixture pair."""
+
+    friction: float
+    solref: tuple[float, float]
+    solimp: tuple[float, float, float]
+    torsional: float = 0.005
+    rolling: float = 0.0001
+
+
+# Measured on this stack (vs060.md, "What MuJoCo needs for these contacts"): the pin in a
+# 20.1 mm ring of boxes needs the stiff settings, a sphere sliding on steel chatters unless
+# the pair is softer. The pin on a flat surface is between the two (estimate).
+_SOFT_SLIDE = ContactParams(friction=0.4, solref=(0.05, 1.0), solimp=(0.5, 0.95, 0.002))
+_PIN_FLAT = ContactParams(friction=0.3, solref=(0.02, 1.0), solimp=(0.9, 0.95, 0.001))
+_PIN_HOLE = ContactParams(friction=0.3, solref=(0.002, 1.0), solimp=(0.99, 0.999, 0.0001))
+CONTACT_PARAMS: dict[tuple[str, str], ContactParams] = {
+    ("sphere50", "table"): _SOFT_SLIDE,
+    ("sphere50", "plate"): _SOFT_SLIDE,
+    ("sphere50", "hole"): _SOFT_SLIDE,
+    ("pin20", "table"): _PIN_FLAT,
+    ("pin20", "plate"): _PIN_FLAT,
+    ("pin20", "hole"): _PIN_HOLE,
+}
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table whose top face is at `top_z` (m); the robot base stands on it. In the physics
+    it is the plane z = top_z (it is larger than the arm's reach); size_xy is how it is drawn."""
+
+    top_z: float = 0.0
+    center_xy: tuple[float, float] = (0.30, 0.0)
+    size_xy: tuple[float, float] = (1.40, 1.40)
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A steel contact plate. `pos` is the centre of its top face (m, base frame)."""
+
+    pos: tuple[float, float, float] = (0.45, 0.0, 0.01)
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    size_xy: tuple[float, float] = (0.30, 0.30)
+    thickness: float = 0.01
+
+
+@dataclass(frozen=True)
+class Hole:
+    """A hole fixture: a ring of boxes around a bore. `pos` is the centre of its top rim."""
+
+    pos: tuple[float, float, float] = (0.45, 0.0, 0.025)
+    diameter: float = 0.0201
+    depth: float = 0.025
+    segments: int = 16
+    wall: float = 0.010
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """What is in the scene and where. Lengths in m, angles in degrees (human-facing)."""
+
+    robot: str = "vs060"
+    tool: ToolName | None = "sphere50"
+    ft_sensor: bool = True
+    table: Table | None = field(default_factory=Table)
+    plate: Plate | None = None
+    holes: tuple[Hole, ...] = ()
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> SceneConfig:
+        """Build from a mapping as read from TOML: {tool, ft_sensor, table, plate, holes}."""
+        known = {"robot", "tool", "ft_sensor", "table", "plate", "holes"}
+        unknown = set(raw) - known
+        if unknown:
+            raise RobotDescriptionError(
+                f"unknown scene keys {sorted(unknown)}; known keys: {sorted(known)}")
+        table = raw.get("table", {})
+        plate = raw.get("plate")
+        return cls(
+            robot=raw.get("robot", "vs060"),
+            tool=raw.get("tool", "sphere50"),
+            ft_sensor=bool(raw.get("ft_sensor", True)),
+            table=None if table is False else _build(Table, table),
+            plate=None if plate in (None, False) else _build(Plate, plate),
+            holes=tuple(_build(Hole, h) for h in raw.get("holes", ())),
+        )
+
+
+def _build(kind: type, raw: dict):
+    names = set(kind.__dataclass_fields__)
+    unknown = set(raw) - names
+    if unknown:
+        raise RobotDescriptionError(
+            f"unknown {kind.__name__.lower()} keys {sorted(unknown)}; known keys: {sorted(names)}")
+    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+
+
+def data_path(*parts: str):
+    """A file of the packaged robot and tool descriptions."""
+    return resources.files("ftcollect.robots").joinpath(*parts)
+
+
+def _read_xml(*parts: str) -> ET.Element:
+    path = data_path(*parts)
+    if not path.is_file():
+        raise RobotDescriptionError(f"description file {'/'.join(parts)} is missing from the "
+                                    "ftcollect package; reinstall ftcollect")
+    return ET.fromstring(path.read_text())
+
+
+def _fmt(*values: float) -> str:
+    return " ".join(repr(float(v)) for v in values)
+
+
+def _rpy_quat(rpy_deg: tuple[float, float, float]) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of fixed-axis roll-pitch-yaw in degrees (R = Rz Ry Rx)."""
+    r, p, y = (math.radians(a) / 2 for a in rpy_deg)
+    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def _fixture_geom(parent: ET.Element, name: str, **attrs: str) -> None:
+    ET.SubElement(parent, "geom", name=name, contype="2", conaffinity="1", group="1", **attrs)
+
+
+def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple[str, str]]]:
+    """Compose the scene MJCF. Returns (xml text, [(fixture geom name, fixture kind)])."""
+    if config.tool is not None and config.tool not in TOOLS:
+        raise RobotDescriptionError(f"unknown tool {config.tool!r}; tools: {', '.join(TOOLS)}")
+    root = _read_xml(config.robot, robot_file)
+    root.set("model", f"{config.robot}_scene")
+    flange = root.find(".//site[@name='flange']/..")
+    if flange is None:
+        raise RobotDescriptionError(f"{robot_file} has no site named 'flange'")
+
+    # sensor and tool on the flange
+    mount = flange
+    tool_pos = "0 0 0"
+    if config.ft_sensor:
+        sensor = _read_xml("tools", "ft300.xml").find("worldbody/body")
+        flange.append(sensor)
+        mount = sensor
+        tool_pos = sensor.find("site[@name='ft_mount']").get("pos")
+    if config.tool is not None:
+        tool = _read_xml("tools", f"{config.tool}.xml").find("worldbody/body")
+        for geom in tool.iter("geom"):
+            geom.set("contype", "4")
+            geom.set("conaffinity", "1")
+            geom.set("group", "2")
+    else:
+        tool = ET.Element("body", name="tool")
+    tool.set("pos", tool_pos)
+    if config.ft_sensor:
+        tool.insert(0, ET.Element("site", name="ft_frame"))
+    mount.append(tool)
+
+    # fixtures
+    world = root.find("worldbody")
+    fixtures: list[tuple[str, str]] = []
+    if config.table is not None:
+        # the table top is a plane: analytic contacts with every primitive, and no bounding
+        # volume that overlaps the whole arm (a large box would send every link geom to the
+        # narrow phase at every step); size only sets how it is drawn
+        t = config.table
+        body = ET.SubElement(world, "body", name="table", pos=_fmt(*t.center_xy, t.top_z))
+        _fixture_geom(body, "table_top", type="plane",
+                      size=_fmt(t.size_xy[0] / 2, t.size_xy[1] / 2, 0.05), rgba="0.55 0.45 0.35 1")
+        fixtures.append(("table_top", "table"))
+    if config.plate is not None:
+        p = config.plate
+        body = ET.SubElement(world, "body", name="plate", pos=_fmt(*p.pos),
+                             quat=_fmt(*_rpy_quat(p.rpy_deg)))
+        _fixture_geom(body, "plate", type="box", pos=_fmt(0, 0, -p.thickness / 2),
+                      size=_fmt(p.size_xy[0] / 2, p.size_xy[1] / 2, p.thickness / 2),
+                      rgba="0.6 0.62 0.66 1")
+        fixtures.append(("plate", "plate"))
+    for k, h in enumerate(config.holes):
+        body = ET.SubElement(world, "body", name=f"hole{k}", pos=_fmt(*h.pos))
+        r_in = h.diameter / 2
+        # box width so neighbouring boxes overlap at the inner face; the bore is the polygon
+        # whose inscribed circle has the hole's radius
+        width = 2 * (r_in + h.wall) * math.tan(math.pi / h.segments) * 1.05
+        for s in range(h.segments):
+            a = 2 * math.pi * s / h.segments
+            rc = r_in + h.wall / 2
+            name = f"hole{k}_wall{s:02d}"
+            _fixture_geom(body, name, type="box", size=_fmt(h.wall / 2, width / 2, h.depth / 2),
+                          pos=_fmt(rc * math.cos(a), rc * math.sin(a), -h.depth / 2),
+                          quat=_fmt(math.cos(a / 2), 0, 0, math.sin(a / 2)), rgba="0.7 0.7 0.72 1")
+            fixtures.append((name, "hole"))
+        name = f"hole{k}_bottom"
+        _fixture_geom(body, name, type="box", size=_fmt(r_in + h.wall, r_in + h.wall, 0.005),
+                      pos=_fmt(0, 0, -h.depth - 0.005), rgba="0.7 0.7 0.72 1")
+        fixtures.append((name, "hole"))
+
+    # contacts: base stands on the table; tool/fixture pairs with their own parameters
+    contact = root.find("contact")
+    if contact is None:
+        contact = ET.SubElement(root, "contact")
+    if config.table is not None:
+        ET.SubElement(contact, "exclude", body1="base", body2="table")
+    if config.tool is not None:
+        for geom in tool.iter("geom"):
+            for fixture, kind in fixtures:
+                c = CONTACT_PARAMS[(config.tool, kind)]
+                ET.SubElement(contact, "pair", geom1=geom.get("name"), geom2=fixture, condim="3",
+                              friction=_fmt(c.friction, c.friction, c.torsional, c.rolling, c.rolling),
+                              solref=_fmt(*c.solref), solimp=_fmt(*c.solimp))
+
+    if config.ft_sensor:
+        sensors = root.find("sensor")
+        if sensors is None:
+            sensors = ET.SubElement(root, "sensor")
+        ET.SubElement(sensors, "force", name="ft_force", site="ft_frame")
+        ET.SubElement(sensors, "torque", name="ft_torque", site="ft_frame")
+
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode"), fixtures

@@ -1,0 +1,78 @@
+"""Motor-current model: from the torque the servo delivers to the current the controller reports.
+
+Per joint (equations and parameter sources in robots/vs060/README.md):
+
+    tau_c   = (F_c + mu_L |tau_s| + F_s exp(-(qd/v_s)^2)) tanh(qd/v_eps)      Coulomb, load, Stribeck
+    tau_v   = F_v qd                                                           viscous
+    tau_h   = sum_i k_i delta_i,  delta_i <- clip(delta_i + dq, -w_i, w_i)     Maxwell-slip hysteresis
+    tau_r   = A_r sin(p N q)                                                   position ripple
+    tau_m   = tau_s + tau_c + tau_v + tau_h + tau_r                            motor torque (joint side)
+    i       = Q(tau_m / k_t + sigma xi),  xi ~ N(0, 1),  Q = rounding to the current LSB
+
+tau_s is the torque the servo transmits to the link (rigid-body dynamics minus J^T F_ext);
+the friction is on the motor side of the gear, which the servo's integral action covers,
+so it shapes the current but not the motion. The Maxwell-slip update with the joint travel
+dq of one control period is exact as long as a joint does not reverse inside the period.
+The update runs every control period, so it is written as a few whole-array operations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftcollect.robots.params import DriveParams
+
+
+class MotorCurrentModel:
+    """Stateful current model of n joints. Call `reset(q)` before the first `update`."""
+
+    def __init__(self, drive: DriveParams) -> None:
+        self.drive = drive
+        d = drive
+        n = len(d.coulomb)
+        # slip of each Maxwell element as a fraction of its width, in [-1, 1]
+        self._slip = np.zeros_like(d.hysteresis_stiffness)
+        self._element_torque = d.hysteresis_stiffness * d.hysteresis_widths  # (n, m) Nm at +-1
+        self._inv_width = 1.0 / d.hysteresis_widths
+        self._q_prev = np.zeros(n)
+        self._inv_kt = 1.0 / d.torque_constant
+        self._neg_inv_vs2 = -1.0 / d.stribeck_velocity ** 2
+        self._inv_veps = 1.0 / d.smoothing_velocity
+        self._ripple_wavenumber = d.ripple_per_motor_rev * d.gear_ratio
+        self._noise_over_lsb = d.current_noise / d.current_lsb
+        self._inv_kt_lsb = self._inv_kt / d.current_lsb
+        self.friction_torque = np.zeros(n)
+        self.motor_torque = np.zeros(n)
+
+    def reset(self, q: np.ndarray, slip: np.ndarray | None = None) -> None:
+        """Start at joint positions q (rad) with relaxed hysteresis elements (or the given
+        slip, (n, m) fractions of each element's width)."""
+        self._q_prev = np.array(q, dtype=float)
+        self._slip = np.zeros_like(self._element_torque) if slip is None \
+            else np.clip(np.array(slip, dtype=float), -1.0, 1.0)
+
+    @property
+    def hysteresis_torque(self) -> np.ndarray:
+        """The present torque of each joint's Maxwell-slip bank (Nm)."""
+        return (self._slip * self._element_torque).sum(axis=1)
+
+    def update(self, q: np.ndarray, qd: np.ndarray, tau_servo: np.ndarray,
+               noise: np.ndarray) -> np.ndarray:
+        """Advance to the sample at (q rad, qd rad/s) and return the reported currents (A).
+
+        tau_servo: (n,) Nm transmitted by the servo. noise: (n,) standard normal draws.
+        """
+        d = self.drive
+        slip = self._slip
+        slip += np.multiply.outer(q - self._q_prev, self._inv_width)
+        np.minimum(slip, 1.0, out=slip)
+        np.maximum(slip, -1.0, out=slip)
+        self._q_prev = q
+        coulomb = d.coulomb + d.load_coefficient * np.abs(tau_servo) \
+            + d.stribeck * np.exp(qd * qd * self._neg_inv_vs2)
+        friction = coulomb * np.tanh(qd * self._inv_veps) + d.viscous * qd \
+            + (slip * self._element_torque).sum(axis=1)
+        self.friction_torque = friction
+        motor = tau_servo + friction + d.ripple_amplitude * np.sin(self._ripple_wavenumber * q)
+        self.motor_torque = motor
+        return np.rint(motor * self._inv_kt_lsb + self._noise_over_lsb * noise) * d.current_lsb

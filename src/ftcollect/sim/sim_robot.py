@@ -1,0 +1,396 @@
+"""SimRobot: the Robot protocol on MuJoCo, reporting what a real controller reports.
+
+Each control period (10 ms by default, any whole number of 1 ms physics steps) the servo
+ramps its target linearly from the previous setpoint to the new one with velocity
+feed-forward, inside one `mj_step(nstep=...)` call: the integrator actuators carry the
+ramp (act = q_prev + (kv/kp) qd_ff, ctrl = slope). At the end of the period the robot
+samples encoder-quantized positions, motor currents (MotorCurrentModel) and the F/T reading
+(FTSensorModel). The simulator-only ground truth comes from `truth()`, never from
+`read_state()`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from ftcollect.errors import RobotStateError, SetpointError
+from ftcollect.robot import RobotState
+from ftcollect.robots.model import RobotModel
+from ftcollect.sim.current_model import MotorCurrentModel
+from ftcollect.sim.ft_sensor import FTSensorModel
+from ftcollect.sim.hands import Hand
+
+_NOISE_BLOCK = 1024  # rows of pre-drawn noise: one draw per 1024 periods instead of each
+_CONTACT_OFF = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+
+
+class _Views:
+    """Views into MjData, made once: each attribute access on MjData builds a new array."""
+
+    def __init__(self, d: mujoco.MjData, n: int, tool: int, root: int, ft_site: int | None,
+                 tip_site: int | None) -> None:
+        self.qpos = d.qpos[:n]
+        self.qvel = d.qvel[:n]
+        self.qfrc_actuator = d.qfrc_actuator[:n]
+        self.act = d.act[:n]
+        self.ctrl = d.ctrl[:n]
+        self.xfrc = d.xfrc_applied[tool]
+        self.tool_com = d.xipos[tool]
+        self.tool_cfrc = d.cfrc_int[tool]
+        self.root_com = d.subtree_com[root]
+        self.tip = d.site_xpos[tip_site] if tip_site is not None else d.xpos[tool]
+        self.ft_pos = d.site_xpos[ft_site] if ft_site is not None else None
+        self.ft_mat = d.site_xmat[ft_site] if ft_site is not None else None
+
+
+def _joint_reach(m: mujoco.MjModel, n: int) -> np.ndarray:
+    """(n,) m: for each joint, a bound on how far any colliding geom moved by it can be from
+    its axis, in any configuration (sum of the body offsets down the chain + geom extent)."""
+    reach = np.zeros(n)
+    for g in range(m.ngeom):
+        if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+            continue
+        b = m.geom_bodyid[g]
+        length = float(np.linalg.norm(m.geom_pos[g])) + float(m.geom_rbound[g])
+        while b > 0:
+            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                if j < n:
+                    reach[j] = max(reach[j], length)
+            length += float(np.linalg.norm(m.body_pos[b]))
+            b = m.body_parentid[b]
+    return reach
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    out = np.empty(3)
+    mujoco.mju_cross(out, a, b)
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class SimTruth:
+    """Simulator-only ground truth at the last sample. A real robot has none of this.
+
+    external_wrench: (6,) [N, Nm] that hands and contacts apply to the tool, in the tool
+    (= F/T measurement) frame about its origin. The gravity-compensated F/T reading of a
+    tool held still equals it. Torques (n,) Nm: servo = transmitted to the links, friction
+    = the current model's friction + hysteresis, motor = what the currents encode / k_t.
+    """
+
+    stamp: float
+    position: np.ndarray
+    velocity: np.ndarray
+    external_wrench: np.ndarray
+    servo_torque: np.ndarray
+    friction_torque: np.ndarray
+    motor_torque: np.ndarray
+
+
+class SimRobot:
+    """A simulated robot of a RobotModel. Use as a context manager, or connect()/close().
+
+    seed fixes every noise source (currents, F/T noise and bias); hands carry their own
+    seeds. start: initial joint positions (rad), default the model's `home` keyframe.
+
+    contact_sleep: skip MuJoCo's collision detection while no pair of geoms that can touch
+    can have closed the distance found by the last guard check (all pairs beyond
+    GUARD_DISTANCE), given joint speeds and each joint's reach. Detection would then find
+    nothing, so the physics is the same (a test holds trajectories equal) and free motion
+    runs ~1.6x faster. contact_periods counts the periods with detection on.
+    """
+
+    GUARD_DISTANCE = 0.02   # m
+
+    def __init__(self, model: RobotModel, *, control_period: float | None = None, seed: int = 0,
+                 hand: Hand | None = None, start: np.ndarray | None = None,
+                 contact_sleep: bool = True) -> None:
+        self.model = model
+        self.joint_names = model.joint_names
+        self.control_period = model.params.control_period if control_period is None else control_period
+        timestep = model.mj.opt.timestep
+        self._nstep = int(round(self.control_period / timestep))
+        if self._nstep < 1 or abs(self._nstep * timestep - self.control_period) > 1e-9:
+            raise SetpointError(f"control period {self.control_period} s is not a whole number of "
+                                f"{timestep * 1e3:g} ms physics steps; use e.g. 0.010 or 0.008")
+        self.position_limits = model.position_limits
+        self.velocity_limits = model.params.velocity_limit
+        self._min_velocity_limit = float(self.velocity_limits.min())
+        self.seed = seed
+        self.hand = hand
+        self._start = model.home() if start is None else np.asarray(start, dtype=float)
+        self._data: mujoco.MjData | None = None
+        self._state: RobotState | None = None
+        self._closed = False
+
+        m = model.mj
+        n = model.nq
+        kp = m.actuator_gainprm[:n, 0]
+        kv = -m.actuator_biasprm[:n, 2]
+        self._ff_gain = kv / kp
+        self._encoder_lsb = model.params.drive.encoder_lsb
+        self._inv_encoder_lsb = 1.0 / self._encoder_lsb
+        self._current = MotorCurrentModel(model.params.drive)
+        self._ft = FTSensorModel(model.ft_params) if model.ft_params is not None else None
+        self._tool = model.tool_body
+        self._tool_root = m.body_rootid[model.tool_body]
+        self._tool_geoms = model.tool_geoms
+        self._ft_site = model.ft_site
+        self._tip_site = model.tool_tip_site if model.tool_tip_site is not None else None
+        self._ft_buf = np.zeros(6)
+        self._cross_buf = np.zeros(3)
+        self._force_first = np.array([3, 4, 5, 0, 1, 2])
+        self.contact_sleep = contact_sleep
+        self.contact_periods = 0
+
+    # -- lifecycle ---------------------------------------------------------------------
+    def connect(self) -> None:
+        m = self.model.mj
+        n = self.model.nq
+        self._check_position(self._start, "start position")
+        d = mujoco.MjData(m)
+        # the F/T reading is computed once per period from cfrc_int, not at every physics step
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        if self.contact_sleep:
+            self._guard = mujoco.MjModel.from_xml_string(self.model.xml)
+            # a dynamic pair's margin is the sum of its geoms' margins
+            self._guard.geom_margin[:] = self.GUARD_DISTANCE / 2
+            self._guard.pair_margin[:] = self.GUARD_DISTANCE
+            self._travel_per_speed = _joint_reach(m, n) * self.control_period
+            self._clearance = 0.0
+        d.qpos[:n] = self._start
+        d.act[:n] = self._start
+        mujoco.mj_forward(m, d)
+        seeds = np.random.SeedSequence(self.seed).spawn(2)
+        self._noise_rng = np.random.default_rng(seeds[0])
+        self._noise = self._noise_rng.standard_normal((_NOISE_BLOCK, 12))
+        self._noise_row = 0
+        if self._ft is not None:
+            self._ft.reset(np.random.default_rng(seeds[1]))
+        self._current.reset(d.qpos[:n])
+        self._data = d
+        self._v = _Views(d, n, self._tool, self._tool_root, self._ft_site, self._tip_site)
+        self._q_cmd = d.qpos[:n].copy()
+        self._zeros = np.zeros(n)
+        self._zeros.setflags(write=False)
+        self._slope = self._zeros
+        self._qd_ff = self._zeros
+        self._q_target = self._q_cmd
+        self._pending = False
+        self._hand_on = False
+        self._hand_force = None
+        self._closed = False
+        self._sample()
+
+    def close(self) -> None:
+        self._closed = True
+
+    def __enter__(self) -> SimRobot:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- the protocol --------------------------------------------------------------------
+    def read_state(self) -> RobotState:
+        if self._state is None:
+            raise RobotStateError("the robot is not connected; call connect() or use it in a with block")
+        return self._state
+
+    def send_setpoint(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
+        self._require_live()
+        q = np.asarray(position, dtype=float)
+        n = self.model.nq
+        if q.shape != (n,):
+            raise SetpointError(f"setpoint must have shape ({n},) in joint order "
+                                f"{', '.join(self.joint_names)}; got shape {q.shape}")
+        self._check_position(q, "setpoint")
+        slope = (q - self._q_cmd) / self.control_period
+        self._check_velocity(slope, "setpoint step")
+        if velocity is not None:
+            qd = np.asarray(velocity, dtype=float)
+            if qd.shape != (n,) or not np.all(np.isfinite(qd)):
+                raise SetpointError(f"feed-forward velocity must be ({n},) finite values")
+            self._check_velocity(qd, "feed-forward velocity")
+        else:
+            qd = slope
+        self._slope = slope
+        self._qd_ff = qd
+        self._q_target = q
+        self._pending = True
+
+    def step(self) -> None:
+        if self._closed or self._data is None:
+            self._require_live()
+        d = self._data
+        m = self.model.mj
+        v = self._v
+        self._apply_hand(d)
+        if self.contact_sleep:
+            self._set_contacts(m, d)
+        np.multiply(self._ff_gain, self._qd_ff, out=v.act)
+        v.act += self._q_cmd
+        v.ctrl[:] = self._slope
+        mujoco.mj_step(m, d, self._nstep)
+        if self._pending:
+            # the next period holds this setpoint unless a new one arrives
+            self._q_cmd = self._q_target
+            self._slope = self._zeros
+            self._qd_ff = self._zeros
+            self._pending = False
+        self._sample()
+
+    # -- simulator-only --------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time since connect (s)."""
+        return float(self._data.time) if self._data is not None else 0.0
+
+    def truth(self) -> SimTruth:
+        """Ground truth at the last sample (simulator only; see SimTruth)."""
+        d = self._data
+        if d is None:
+            raise RobotStateError("the robot is not connected; call connect() first")
+        n = self.model.nq
+        return SimTruth(stamp=float(d.time), position=d.qpos[:n].copy(), velocity=d.qvel[:n].copy(),
+                        external_wrench=self._external_wrench(d),
+                        servo_torque=d.qfrc_actuator[:n].copy(),
+                        friction_torque=self._current.friction_torque.copy(),
+                        motor_torque=self._current.motor_torque.copy())
+
+    @property
+    def ft_saturated_samples(self) -> int:
+        """How many F/T samples hit the sensor's range since connect."""
+        return self._ft.saturated_samples if self._ft is not None else 0
+
+    # -- internals -------------------------------------------------------------------------
+    def _require_live(self) -> None:
+        if self._data is None or self._closed:
+            raise RobotStateError("the robot is not connected (or was closed); call connect() first")
+
+    def _check_position(self, q: np.ndarray, what: str) -> None:
+        lo, hi = self.position_limits[:, 0], self.position_limits[:, 1]
+        # one reduction on the hot path; NaN fails the comparison too
+        if ((q - lo) * (hi - q)).min() >= 0.0:
+            return
+        bad = ~np.isfinite(q) | (q < lo) | (q > hi)
+        if bad.any():
+            j = int(np.flatnonzero(bad)[0])
+            raise SetpointError(
+                f"{what} for {self.joint_names[j]} is {q[j]:.6g} rad, outside its limits "
+                f"[{lo[j]:.6g}, {hi[j]:.6g}] rad; plan within RobotModel.position_limits "
+                "(setpoints are refused, never clipped)")
+
+    def _check_velocity(self, qd: np.ndarray, what: str) -> None:
+        limit = self.velocity_limits
+        if np.abs(qd).max() <= self._min_velocity_limit:
+            return
+        bad = ~(np.abs(qd) <= limit * (1 + 1e-9))
+        if bad.any():
+            j = int(np.flatnonzero(bad)[0])
+            raise SetpointError(
+                f"{what} for {self.joint_names[j]} needs {qd[j]:.6g} rad/s, beyond its velocity "
+                f"limit {limit[j]:.6g} rad/s (control period {self.control_period} s); "
+                "time-parametrize the motion within the limits")
+
+    def _set_contacts(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        # Bound on how much closer any two geoms can get this period: sum_i |qd_i| reach_i T,
+        # qd the larger of the present speed and the commanded slope, +25 % for the
+        # acceleration inside the period. (For two links, only the joints between them count,
+        # which this sum over all joints covers.)
+        speed = np.maximum(np.abs(self._v.qvel), np.abs(self._slope))
+        travel = 1.25 * float(speed @ self._travel_per_speed)
+        if self._clearance > travel:
+            self._clearance -= travel           # still asleep: nothing can touch this period
+            return
+        # geom poses are those of the last physics step; the clearance covers the rest
+        mujoco.mj_collision(self._guard, d)
+        if d.ncon or travel >= self.GUARD_DISTANCE:
+            m.opt.disableflags &= ~_CONTACT_OFF
+            self._clearance = 0.0
+            self.contact_periods += 1
+        else:
+            m.opt.disableflags |= _CONTACT_OFF
+            self._clearance = self.GUARD_DISTANCE - travel
+
+    def _apply_hand(self, d: mujoco.MjData) -> None:
+        hw = self.hand.wrench(d.time) if self.hand is not None else None
+        v = self._v
+        if hw is None:
+            if self._hand_on:
+                v.xfrc[:] = 0.0
+                self._hand_on = False
+            self._hand_force = None
+            return
+        point = v.tip + hw.offset
+        lever = self._cross_buf
+        mujoco.mju_cross(lever, point - v.tool_com, hw.force)
+        v.xfrc[:3] = hw.force
+        v.xfrc[3:] = hw.torque + lever
+        self._hand_force = (hw.force, hw.torque, point)
+        self._hand_on = True
+
+    def _next_noise(self) -> np.ndarray:
+        if self._noise_row == _NOISE_BLOCK:
+            self._noise = self._noise_rng.standard_normal((_NOISE_BLOCK, 12))
+            self._noise_row = 0
+        row = self._noise[self._noise_row]
+        self._noise_row += 1
+        return row
+
+    def _sample(self) -> None:
+        d = self._data
+        v = self._v
+        q = v.qpos.copy()
+        noise = self._next_noise()
+        current = self._current.update(q, v.qvel, v.qfrc_actuator, noise[:6])
+        wrench = None
+        if self._ft is not None:
+            wrench = self._ft.read(self._ideal_ft(self.model.mj, d), noise[6:])
+        self._state = RobotState(stamp=d.time,
+                                 position=np.rint(q * self._inv_encoder_lsb) * self._encoder_lsb,
+                                 current=current, wrench=wrench)
+
+    def _ideal_ft(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+        """Wrench the tool exerts on the sensor, in the sensor frame about its origin."""
+        mujoco.mj_rnePostConstraint(m, d)
+        # cfrc_int: [torque, force] the parent exerts on the body, about the subtree com of
+        # the kinematic tree's root, world axes (MuJoCo's force/torque sensors report this
+        # wrench in the site frame; the tool exerts its negative on the sensor)
+        v = self._v
+        buf = self._ft_buf
+        mujoco.mju_transformSpatial(buf, v.tool_cfrc, 1, v.ft_pos, v.root_com, v.ft_mat)
+        return -buf[self._force_first]
+
+    def _external_wrench(self, d: mujoco.MjData) -> np.ndarray:
+        m = self.model.mj
+        site = self._ft_site
+        origin = d.site_xpos[site] if site is not None else d.xpos[self._tool]
+        rot = (d.site_xmat[site] if site is not None else d.xmat[self._tool]).reshape(3, 3)
+        force = np.zeros(3)
+        torque = np.zeros(3)
+        if self._hand_force is not None:
+            f, t, p = self._hand_force
+            force += f
+            torque += t + _cross(p - origin, f)
+        if d.ncon:
+            geoms = d.contact.geom[: d.ncon]
+            on_tool = np.isin(geoms, self._tool_geoms)
+            buf = np.zeros(6)
+            for i in np.flatnonzero(on_tool.any(axis=1)):
+                mujoco.mj_contactForce(m, d, int(i), buf)
+                c = d.contact[int(i)]
+                frame = c.frame.reshape(3, 3)
+                # the contact force acts on geom2, from geom1, along the normal geom1 -> geom2
+                f = buf[:3] @ frame
+                if on_tool[i, 0]:
+                    f = -f
+                force += f
+                torque += _cross(c.pos - origin, f)
+        out = np.empty(6)
+        out[:3] = force @ rot
+        out[3:] = torque @ rot
+        return out
