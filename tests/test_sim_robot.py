@@ -61,7 +61,7 @@ def test_ft_reading_is_the_wrench_mujoco_measures_between_sensor_and_tool(sphere
     hand.set([3.0, -4.0, 5.0], torque=[0.2, 0.1, -0.3])
     with SimRobot(model, hand=hand) as robot:
         reading = hold(robot, 100)[-1].wrench
-        m, d = model.mj, robot._data
+        m, d = robot._m, robot._data          # the robot's own copy of the model
         m.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         mujoco.mj_forward(m, d)
         mujoco.mj_rnePostConstraint(m, d)

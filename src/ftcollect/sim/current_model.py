@@ -56,11 +56,15 @@ class MotorCurrentModel:
         """The present torque of each joint's Maxwell-slip bank (Nm)."""
         return (self._slip * self._element_torque).sum(axis=1)
 
+    def noise_counts(self, draws: np.ndarray) -> np.ndarray:
+        """Current noise in LSB counts from standard normal draws (..., n): sigma xi / LSB."""
+        return draws * self._noise_over_lsb
+
     def update(self, q: np.ndarray, qd: np.ndarray, tau_servo: np.ndarray,
-               noise: np.ndarray) -> np.ndarray:
+               noise_counts: np.ndarray) -> np.ndarray:
         """Advance to the sample at (q rad, qd rad/s) and return the reported currents (A).
 
-        tau_servo: (n,) Nm transmitted by the servo. noise: (n,) standard normal draws.
+        tau_servo: (n,) Nm transmitted by the servo. noise_counts: (n,) from `noise_counts`.
         """
         d = self.drive
         slip = self._slip
@@ -75,4 +79,4 @@ class MotorCurrentModel:
         self.friction_torque = friction
         motor = tau_servo + friction + d.ripple_amplitude * np.sin(self._ripple_wavenumber * q)
         self.motor_torque = motor
-        return np.rint(motor * self._inv_kt_lsb + self._noise_over_lsb * noise) * d.current_lsb
+        return np.rint(motor * self._inv_kt_lsb + noise_counts) * d.current_lsb

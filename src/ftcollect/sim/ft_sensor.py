@@ -33,11 +33,16 @@ class FTSensorModel:
         self._bias_counts = self.bias / p.lsb
         self._noise_counts = p.noise / p.lsb
         self._range_counts = p.range / p.lsb
+        self._range_counts_min = float(self._range_counts.min())
 
-    def read(self, ideal: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        """ideal: (6,) N, Nm; noise: (6,) standard normal draws. Returns the reading (6,)."""
-        counts = np.rint(ideal * self._inv_lsb + self._bias_counts + self._noise_counts * noise)
-        if (np.abs(counts) > self._range_counts).any():
+    def noise_counts(self, draws: np.ndarray) -> np.ndarray:
+        """Bias + noise in LSB counts from standard normal draws (..., 6)."""
+        return self._bias_counts + self._noise_counts * draws
+
+    def read(self, ideal: np.ndarray, noise_counts: np.ndarray) -> np.ndarray:
+        """ideal: (6,) N, Nm; noise_counts: (6,) from `noise_counts`. Returns the reading (6,)."""
+        counts = np.rint(ideal * self._inv_lsb + noise_counts)
+        if np.abs(counts).max() > self._range_counts_min and (np.abs(counts) > self._range_counts).any():
             self.saturated_samples += 1
             np.minimum(counts, self._range_counts, out=counts)
             np.maximum(counts, -self._range_counts, out=counts)

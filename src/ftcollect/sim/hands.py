@@ -66,6 +66,7 @@ class ManualContactGenerator:
         self._cos_tilt = math.cos(math.radians(max_tilt_deg))
         self._push = self._draw(start)
         self.pushes: list[Push] = [self._push]
+        self._last: HandWrench | None = None    # reused while the magnitude is unchanged
 
     def _unit(self) -> np.ndarray:
         v = self._rng.standard_normal(3)
@@ -92,7 +93,12 @@ class ManualContactGenerator:
         f = self._push.magnitude(t)
         if f == 0.0:
             return None
-        return HandWrench(force=f * self._push.direction, torque=np.zeros(3), offset=self._push.offset)
+        last = self._last
+        if last is None or self._last_f != f or self._last_push is not self._push:
+            last = self._last = HandWrench(force=f * self._push.direction, torque=np.zeros(3),
+                                           offset=self._push.offset)
+            self._last_f, self._last_push = f, self._push
+        return last
 
 
 class GuidingHand:

@@ -3,7 +3,9 @@
 Each control period (10 ms by default, any whole number of 1 ms physics steps) the servo
 ramps its target linearly from the previous setpoint to the new one with velocity
 feed-forward, inside one `mj_step(nstep=...)` call: the integrator actuators carry the
-ramp (act = q_prev + (kv/kp) qd_ff, ctrl = slope). At the end of the period the robot
+ramp (act = q_prev + (kv/kp) qd_ff, ctrl = slope), and the controller's model-based
+feed-forward (gravity + Coriolis of arm and tool at the period's start) is applied as a
+joint torque. At the end of the period the robot
 samples encoder-quantized positions, motor currents (MotorCurrentModel) and the F/T reading
 (FTSensorModel). The simulator-only ground truth comes from `truth()`, never from
 `read_state()`.
@@ -11,6 +13,7 @@ samples encoder-quantized positions, motor currents (MotorCurrentModel) and the 
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -25,6 +28,7 @@ from ftcollect.sim.hands import Hand
 
 _NOISE_BLOCK = 1024  # rows of pre-drawn noise: one draw per 1024 periods instead of each
 _CONTACT_OFF = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+_OFF, _PAIRS, _ALL = 0, 1, 2    # collision detection modes of the contact sleep
 
 
 class _Views:
@@ -35,6 +39,8 @@ class _Views:
         self.qpos = d.qpos[:n]
         self.qvel = d.qvel[:n]
         self.qfrc_actuator = d.qfrc_actuator[:n]
+        self.qfrc_bias = d.qfrc_bias[:n]
+        self.feedforward = d.qfrc_applied[:n]
         self.act = d.act[:n]
         self.ctrl = d.ctrl[:n]
         self.xfrc = d.xfrc_applied[tool]
@@ -97,9 +103,11 @@ class SimRobot:
 
     contact_sleep: skip MuJoCo's collision detection while no pair of geoms that can touch
     can have closed the distance found by the last guard check (all pairs beyond
-    GUARD_DISTANCE), given joint speeds and each joint's reach. Detection would then find
-    nothing, so the physics is the same (a test holds trajectories equal) and free motion
-    runs ~1.6x faster. contact_periods counts the periods with detection on.
+    GUARD_DISTANCE), given joint speeds and each joint's reach; when only tool/fixture
+    <pair>s are near (the tool on the plate), skip the broad phase of the other geoms.
+    Detection would find nothing more, so the physics is the same (a test holds
+    trajectories equal) and runs faster. contact_periods counts the periods with
+    detection on.
     """
 
     GUARD_DISTANCE = 0.02   # m
@@ -147,28 +155,37 @@ class SimRobot:
 
     # -- lifecycle ---------------------------------------------------------------------
     def connect(self) -> None:
-        m = self.model.mj
         n = self.model.nq
         self._check_position(self._start, "start position")
+        # a private copy: the contact sleep and the sensor flag change model fields, and the
+        # RobotModel may serve other robots and the planner
+        m = self._m = copy.copy(self.model.mj)
         d = mujoco.MjData(m)
         # the F/T reading is computed once per period from cfrc_int, not at every physics step
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
         if self.contact_sleep:
-            self._guard = mujoco.MjModel.from_xml_string(self.model.xml)
+            self._guard = copy.copy(self.model.mj)
             # a dynamic pair's margin is the sum of its geoms' margins
             self._guard.geom_margin[:] = self.GUARD_DISTANCE / 2
             self._guard.pair_margin[:] = self.GUARD_DISTANCE
             self._travel_per_speed = _joint_reach(m, n) * self.control_period
             self._clearance = 0.0
+            self._contact_bits = {name: getattr(self._guard, name).copy() for name in
+                                  ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")}
+            self._switch_contacts(m, _ALL)
+            fixture_geoms = [m.geom(name).id for name, _ in self.model.fixtures]
+            self._fixture_geom_mask = np.isin(np.arange(m.ngeom), fixture_geoms)
+            self._tool_geom_mask = np.isin(np.arange(m.ngeom), self._tool_geoms)
         d.qpos[:n] = self._start
         d.act[:n] = self._start
         mujoco.mj_forward(m, d)
+        d.qfrc_applied[:n] = d.qfrc_bias[:n]    # held still from the first instant
+        mujoco.mj_forward(m, d)
         seeds = np.random.SeedSequence(self.seed).spawn(2)
         self._noise_rng = np.random.default_rng(seeds[0])
-        self._noise = self._noise_rng.standard_normal((_NOISE_BLOCK, 12))
-        self._noise_row = 0
         if self._ft is not None:
             self._ft.reset(np.random.default_rng(seeds[1]))
+        self._draw_noise()
         self._current.reset(d.qpos[:n])
         self._data = d
         self._v = _Views(d, n, self._tool, self._tool_root, self._ft_site, self._tip_site)
@@ -226,7 +243,7 @@ class SimRobot:
         if self._closed or self._data is None:
             self._require_live()
         d = self._data
-        m = self.model.mj
+        m = self._m
         v = self._v
         self._apply_hand(d)
         if self.contact_sleep:
@@ -234,6 +251,7 @@ class SimRobot:
         np.multiply(self._ff_gain, self._qd_ff, out=v.act)
         v.act += self._q_cmd
         v.ctrl[:] = self._slope
+        v.feedforward[:] = v.qfrc_bias       # the controller's gravity + Coriolis model
         mujoco.mj_step(m, d, self._nstep)
         if self._pending:
             # the next period holds this setpoint unless a new one arrives
@@ -257,7 +275,7 @@ class SimRobot:
         n = self.model.nq
         return SimTruth(stamp=float(d.time), position=d.qpos[:n].copy(), velocity=d.qvel[:n].copy(),
                         external_wrench=self._external_wrench(d),
-                        servo_torque=d.qfrc_actuator[:n].copy(),
+                        servo_torque=self._v.qfrc_actuator + self._v.feedforward,
                         friction_torque=self._current.friction_torque.copy(),
                         motor_torque=self._current.motor_torque.copy())
 
@@ -304,17 +322,36 @@ class SimRobot:
         speed = np.maximum(np.abs(self._v.qvel), np.abs(self._slope))
         travel = 1.25 * float(speed @ self._travel_per_speed)
         if self._clearance > travel:
-            self._clearance -= travel           # still asleep: nothing can touch this period
+            self._clearance -= travel           # nothing asleep can touch this period
+            if self._contact_mode != _OFF:
+                self.contact_periods += 1
             return
         # geom poses are those of the last physics step; the clearance covers the rest
         mujoco.mj_collision(self._guard, d)
-        if d.ncon or travel >= self.GUARD_DISTANCE:
-            m.opt.disableflags &= ~_CONTACT_OFF
-            self._clearance = 0.0
+        mode = _OFF
+        if d.ncon:
+            geoms = d.contact.geom[: d.ncon]
+            paired = self._tool_geom_mask[geoms].any(axis=1) & self._fixture_geom_mask[geoms].any(axis=1)
+            mode = _PAIRS if paired.all() else _ALL
+        if travel >= self.GUARD_DISTANCE:
+            mode = _ALL
+        self._clearance = 0.0 if mode == _ALL else self.GUARD_DISTANCE - travel
+        if mode != self._contact_mode:
+            self._switch_contacts(m, mode)
+        if mode != _OFF:
             self.contact_periods += 1
-        else:
+
+    def _switch_contacts(self, m: mujoco.MjModel, mode: int) -> None:
+        """OFF: no collision detection; PAIRS: only the tool/fixture <pair>s (no broad phase);
+        ALL: everything, as compiled."""
+        if mode == _OFF:
             m.opt.disableflags |= _CONTACT_OFF
-            self._clearance = self.GUARD_DISTANCE - travel
+        else:
+            m.opt.disableflags &= ~_CONTACT_OFF
+        dynamic = mode == _ALL
+        for name, saved in self._contact_bits.items():
+            getattr(m, name)[:] = saved if dynamic else 0
+        self._contact_mode = mode
 
     def _apply_hand(self, d: mujoco.MjData) -> None:
         hw = self.hand.wrench(d.time) if self.hand is not None else None
@@ -333,10 +370,19 @@ class SimRobot:
         self._hand_force = (hw.force, hw.torque, point)
         self._hand_on = True
 
+    def _draw_noise(self) -> None:
+        """The next block of per-period noise, already in LSB counts: [currents | F/T]."""
+        n = self.model.nq
+        block = self._noise_rng.standard_normal((_NOISE_BLOCK, n + 6))
+        block[:, :n] = self._current.noise_counts(block[:, :n])
+        if self._ft is not None:
+            block[:, n:] = self._ft.noise_counts(block[:, n:])
+        self._noise = block
+        self._noise_row = 0
+
     def _next_noise(self) -> np.ndarray:
         if self._noise_row == _NOISE_BLOCK:
-            self._noise = self._noise_rng.standard_normal((_NOISE_BLOCK, 12))
-            self._noise_row = 0
+            self._draw_noise()
         row = self._noise[self._noise_row]
         self._noise_row += 1
         return row
@@ -346,10 +392,11 @@ class SimRobot:
         v = self._v
         q = v.qpos.copy()
         noise = self._next_noise()
-        current = self._current.update(q, v.qvel, v.qfrc_actuator, noise[:6])
+        n = self.model.nq
+        current = self._current.update(q, v.qvel, v.qfrc_actuator + v.feedforward, noise[:n])
         wrench = None
         if self._ft is not None:
-            wrench = self._ft.read(self._ideal_ft(self.model.mj, d), noise[6:])
+            wrench = self._ft.read(self._ideal_ft(self._m, d), noise[n:])
         self._state = RobotState(stamp=d.time,
                                  position=np.rint(q * self._inv_encoder_lsb) * self._encoder_lsb,
                                  current=current, wrench=wrench)
@@ -366,7 +413,7 @@ class SimRobot:
         return -buf[self._force_first]
 
     def _external_wrench(self, d: mujoco.MjData) -> np.ndarray:
-        m = self.model.mj
+        m = self._m
         site = self._ft_site
         origin = d.site_xpos[site] if site is not None else d.xpos[self._tool]
         rot = (d.site_xmat[site] if site is not None else d.xmat[self._tool]).reshape(3, 3)

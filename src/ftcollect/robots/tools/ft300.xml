@@ -7,7 +7,7 @@
 -->
 <mujoco model="ft300">
   <worldbody>
-    <body name="ft_sensor" gravcomp="1">
+    <body name="ft_sensor">
       <inertial pos="0 0 0.017" mass="0.300" diaginertia="1.406e-04 1.406e-04 2.109e-04"/>
       <geom name="ft_sensor_visual" type="cylinder" size="0.0375 0.01875" pos="0 0 0.01875"
             contype="0" conaffinity="0" group="2" density="0" rgba="0.15 0.15 0.15 1"/>

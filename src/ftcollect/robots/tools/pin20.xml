@@ -6,7 +6,7 @@
 -->
 <mujoco model="pin20">
   <worldbody>
-    <body name="tool" gravcomp="1">
+    <body name="tool">
       <geom name="tool_coupling" type="cylinder" size="0.02 0.015" pos="0 0 0.015" mass="0.102"
             rgba="0.75 0.75 0.78 1"/>
       <geom name="tool_pin" type="cylinder" size="0.010 0.03" pos="0 0 0.06" mass="0.0509"

@@ -6,7 +6,7 @@
 -->
 <mujoco model="sphere50">
   <worldbody>
-    <body name="tool" gravcomp="1">
+    <body name="tool">
       <geom name="tool_stem" type="cylinder" size="0.012 0.02" pos="0 0 0.02" mass="0.015"
             rgba="0.2 0.4 0.8 1"/>
       <geom name="tool_sphere" type="sphere" size="0.025" pos="0 0 0.065" mass="0.065"
