@@ -60,5 +60,40 @@ def sim_check(seconds: float, seed: int, control_rate: float, tool: str) -> None
         click.echo(f"  F/T saturated in {r.ft_saturated} samples")
 
 
+@main.command("scene")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="Scene TOML (tool, ft_sensor, [table], [plate], [[holes]]).")
+@click.option("--tool", type=click.Choice(["sphere50", "pin20", "none"]), default=None,
+              help="Override the tool.")
+@click.option("--out", type=click.Path(dir_okay=False, writable=True), required=True,
+              help="Where to write the composed MJCF.")
+@click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
+def scene(config_path: str | None, tool: str | None, out: str, force: bool) -> None:
+    """Write the composed scene MJCF (robot + sensor + tool + fixtures), e.g. to open it in
+    MuJoCo's viewer: python -m mujoco.viewer --mjcf=scene.xml"""
+    import dataclasses
+    from pathlib import Path
+
+    from ftcollect.robots import RobotModel, SceneConfig
+
+    cfg = SceneConfig.load(config_path) if config_path else SceneConfig()
+    if tool is not None:
+        cfg = dataclasses.replace(cfg, tool=None if tool == "none" else tool)
+    model = RobotModel.load(cfg)
+    path = Path(out)
+    if path.exists() and not force:
+        raise click.ClickException(f"{out} exists; pass --force to overwrite it")
+    try:
+        path.write_text(model.xml)
+    except OSError as exc:
+        raise click.ClickException(f"cannot write {out}: {exc.strerror}") from exc
+    t = model.tool
+    click.echo(f"wrote {out}: {model.mj.nbody} bodies, {model.mj.ngeom} geoms, {model.mj.npair} "
+               f"contact pairs; model hash {model.model_hash[:12]}")
+    if t.name is not None:
+        click.echo(f"tool {t.name}: {t.mass:.4f} kg, CoM {np.round(t.com, 4).tolist()} m, "
+                   f"tip {np.round(t.tip, 4).tolist()} m (sensor frame)")
+
+
 if __name__ == "__main__":
     main()

@@ -14,6 +14,8 @@ hole, soft for a sphere sliding on the plate; see vs060.md).
 from __future__ import annotations
 
 import math
+import os
+import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from importlib import resources
@@ -94,6 +96,18 @@ class SceneConfig:
     table: Table | None = field(default_factory=Table)
     plate: Plate | None = None
     holes: tuple[Hole, ...] = ()
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> SceneConfig:
+        """Read a scene from a TOML file with the keys of `from_dict` (e.g. [plate] pos = [...])."""
+        try:
+            with open(path, "rb") as f:
+                raw = tomllib.load(f)
+        except OSError as exc:
+            raise RobotDescriptionError(f"cannot read scene file {path}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise RobotDescriptionError(f"scene file {path} is not valid TOML: {exc}") from exc
+        return cls.from_dict(raw)
 
     @classmethod
     def from_dict(cls, raw: dict) -> SceneConfig:

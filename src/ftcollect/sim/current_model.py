@@ -33,6 +33,11 @@ class MotorCurrentModel:
         # slip of each Maxwell element as a fraction of its width, in [-1, 1]
         self._slip = np.zeros_like(d.hysteresis_stiffness)
         self._element_torque = d.hysteresis_stiffness * d.hysteresis_widths  # (n, m) Nm at +-1
+        # the bank's elements share its saturated torque equally (params.py builds it so)
+        m = d.hysteresis_widths.size
+        if not np.allclose(self._element_torque, d.hysteresis_amplitude[:, None] / m):
+            raise ValueError("MotorCurrentModel expects Maxwell elements of equal share")
+        self._share = np.full(m, 1.0 / m)
         self._inv_width = 1.0 / d.hysteresis_widths
         self._q_prev = np.zeros(n)
         self._inv_kt = 1.0 / d.torque_constant
@@ -68,15 +73,18 @@ class MotorCurrentModel:
         """
         d = self.drive
         slip = self._slip
-        slip += np.multiply.outer(q - self._q_prev, self._inv_width)
+        slip += (q - self._q_prev)[:, None] * self._inv_width
         np.minimum(slip, 1.0, out=slip)
         np.maximum(slip, -1.0, out=slip)
         self._q_prev = q
-        coulomb = d.coulomb + d.load_coefficient * np.abs(tau_servo) \
-            + d.stribeck * np.exp(qd * qd * self._neg_inv_vs2)
-        friction = coulomb * np.tanh(qd * self._inv_veps) + d.viscous * qd \
-            + (slip * self._element_torque).sum(axis=1)
+        coulomb = d.coulomb + d.load_coefficient * np.abs(tau_servo)
+        coulomb += d.stribeck * np.exp(qd * qd * self._neg_inv_vs2)
+        friction = coulomb * np.tanh(qd * self._inv_veps)
+        friction += d.viscous * qd
+        friction += (slip @ self._share) * d.hysteresis_amplitude
         self.friction_torque = friction
-        motor = tau_servo + friction + d.ripple_amplitude * np.sin(self._ripple_wavenumber * q)
+        motor = d.ripple_amplitude * np.sin(self._ripple_wavenumber * q)
+        motor += tau_servo
+        motor += friction
         self.motor_torque = motor
         return np.rint(motor * self._inv_kt_lsb + noise_counts) * d.current_lsb

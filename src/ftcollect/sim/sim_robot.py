@@ -102,15 +102,15 @@ class SimRobot:
     seeds. start: initial joint positions (rad), default the model's `home` keyframe.
 
     contact_sleep: skip MuJoCo's collision detection while no pair of geoms that can touch
-    can have closed the distance found by the last guard check (all pairs beyond
-    GUARD_DISTANCE), given joint speeds and each joint's reach; when only tool/fixture
+    can have closed the distance found by the last guard check (the nearest pair within
+    GUARD_DISTANCE), given joint speeds and each joint's reach; while only tool/fixture
     <pair>s are near (the tool on the plate), skip the broad phase of the other geoms.
     Detection would find nothing more, so the physics is the same (a test holds
     trajectories equal) and runs faster. contact_periods counts the periods with
     detection on.
     """
 
-    GUARD_DISTANCE = 0.02   # m
+    GUARD_DISTANCE = 0.06   # m, how far the guard check looks
 
     def __init__(self, model: RobotModel, *, control_period: float | None = None, seed: int = 0,
                  hand: Hand | None = None, start: np.ndarray | None = None,
@@ -326,16 +326,25 @@ class SimRobot:
             if self._contact_mode != _OFF:
                 self.contact_periods += 1
             return
-        # geom poses are those of the last physics step; the clearance covers the rest
+        # Guard check: every pair within GUARD_DISTANCE, with its distance. Geom poses are
+        # those of the last physics step; the 25 % on the travel covers that millisecond.
         mujoco.mj_collision(self._guard, d)
-        mode = _OFF
+        dynamic_clear = pair_clear = self.GUARD_DISTANCE
         if d.ncon:
             geoms = d.contact.geom[: d.ncon]
+            dist = d.contact.dist[: d.ncon]
             paired = self._tool_geom_mask[geoms].any(axis=1) & self._fixture_geom_mask[geoms].any(axis=1)
-            mode = _PAIRS if paired.all() else _ALL
-        if travel >= self.GUARD_DISTANCE:
-            mode = _ALL
-        self._clearance = 0.0 if mode == _ALL else self.GUARD_DISTANCE - travel
+            if paired.any():
+                pair_clear = float(dist[paired].min())
+            if not paired.all():
+                dynamic_clear = float(dist[~paired].min())
+        near = 2.0 * travel
+        if dynamic_clear <= near:
+            mode, self._clearance = _ALL, 0.0
+        elif pair_clear <= near:
+            mode, self._clearance = _PAIRS, dynamic_clear - travel
+        else:
+            mode, self._clearance = _OFF, min(dynamic_clear, pair_clear) - travel
         if mode != self._contact_mode:
             self._switch_contacts(m, mode)
         if mode != _OFF:

@@ -7,7 +7,7 @@
   linearly through the period (the servo's interpolation) with velocity feed-forward.
   The controller's model-based feed-forward (gravity + Coriolis of arm and tool, from the
   state at the start of each period) is added by SimRobot as qfrc_applied.
-  Euler integration: the servo's kv*dt/I <= 0.27 and kp*dt^2/I <= 0.02 on every joint, well
+  Euler integration: the servo's kv*dt/I <= 0.7 and kp*dt^2/I <= 0.03 on every joint, well
   inside its stability region, and it is ~20 % cheaper per step than implicitfast.
 -->
 <mujoco model="vs060">
