@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import click
 import numpy as np
 
@@ -38,9 +40,11 @@ def _row(label: str, values: np.ndarray, fmt: str = "{:8.3f}") -> str:
 @click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default="sphere50", show_default=True)
 def sim_check(seconds: float, seed: int, control_rate: float, tool: str) -> None:
     """Run a short simulated episode of the VS060 and print what it measured."""
+    from ftcollect.robots.scene import ToolName
     from ftcollect.sim.check import run_sim_check
 
-    r = run_sim_check(seconds=seconds, seed=seed, control_period=1.0 / control_rate, tool=tool)
+    r = run_sim_check(seconds=seconds, seed=seed, control_period=1.0 / control_rate,
+                      tool=cast(ToolName, tool))
     axes = "      Fx       Fy       Fz       Tx       Ty       Tz"
     joints = " ".join(f"{n:>8s}" for n in r.joint_names)
     click.echo(f"VS060 in MuJoCo, tool {tool}, control period {r.control_period * 1e3:g} ms, "
@@ -75,10 +79,11 @@ def scene(config_path: str | None, tool: str | None, out: str, force: bool) -> N
     from pathlib import Path
 
     from ftcollect.robots import RobotModel, SceneConfig
+    from ftcollect.robots.scene import ToolName
 
     cfg = SceneConfig.load(config_path) if config_path else SceneConfig()
     if tool is not None:
-        cfg = dataclasses.replace(cfg, tool=None if tool == "none" else tool)
+        cfg = dataclasses.replace(cfg, tool=None if tool == "none" else cast(ToolName, tool))
     model = RobotModel.load(cfg)
     path = Path(out)
     if path.exists() and not force:

@@ -17,9 +17,10 @@ import math
 import os
 import tomllib
 import xml.etree.ElementTree as ET
+import dataclasses
 from dataclasses import dataclass, field
 from importlib import resources
-from typing import Literal
+from typing import Any, Literal
 
 from ftcollect.errors import RobotDescriptionError
 
@@ -129,8 +130,8 @@ class SceneConfig:
         )
 
 
-def _build(kind: type, raw: dict):
-    names = set(kind.__dataclass_fields__)
+def _build(kind: type, raw: dict) -> Any:
+    names = {f.name for f in dataclasses.fields(kind)}
     unknown = set(raw) - names
     if unknown:
         raise RobotDescriptionError(
@@ -164,7 +165,15 @@ def _rpy_quat(rpy_deg: tuple[float, float, float]) -> tuple[float, float, float,
 
 
 def _fixture_geom(parent: ET.Element, name: str, **attrs: str) -> None:
-    ET.SubElement(parent, "geom", name=name, contype="2", conaffinity="1", group="1", **attrs)
+    ET.SubElement(parent, "geom", {"name": name, "contype": "2", "conaffinity": "1", "group": "1", **attrs})
+
+
+def _find(element: ET.Element, path: str, where: str) -> ET.Element:
+    found = element.find(path)
+    if found is None:
+        raise RobotDescriptionError(f"{where} has no {path}; the description files are damaged, "
+                                    "reinstall ftcollect")
+    return found
 
 
 def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple[str, str]]]:
@@ -173,20 +182,18 @@ def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple
         raise RobotDescriptionError(f"unknown tool {config.tool!r}; tools: {', '.join(TOOLS)}")
     root = _read_xml(config.robot, robot_file)
     root.set("model", f"{config.robot}_scene")
-    flange = root.find(".//site[@name='flange']/..")
-    if flange is None:
-        raise RobotDescriptionError(f"{robot_file} has no site named 'flange'")
+    flange = _find(root, ".//site[@name='flange']/..", robot_file)
 
     # sensor and tool on the flange
     mount = flange
     tool_pos = "0 0 0"
     if config.ft_sensor:
-        sensor = _read_xml("tools", "ft300.xml").find("worldbody/body")
+        sensor = _find(_read_xml("tools", "ft300.xml"), "worldbody/body", "ft300.xml")
         flange.append(sensor)
         mount = sensor
-        tool_pos = sensor.find("site[@name='ft_mount']").get("pos")
+        tool_pos = _find(sensor, "site[@name='ft_mount']", "ft300.xml").get("pos", "0 0 0")
     if config.tool is not None:
-        tool = _read_xml("tools", f"{config.tool}.xml").find("worldbody/body")
+        tool = _find(_read_xml("tools", f"{config.tool}.xml"), "worldbody/body", f"{config.tool}.xml")
         for geom in tool.iter("geom"):
             geom.set("contype", "4")
             geom.set("conaffinity", "1")
@@ -199,7 +206,7 @@ def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple
     mount.append(tool)
 
     # fixtures
-    world = root.find("worldbody")
+    world = _find(root, "worldbody", robot_file)
     fixtures: list[tuple[str, str]] = []
     if config.table is not None:
         # the table top is a plane: analytic contacts with every primitive, and no bounding
@@ -247,7 +254,7 @@ def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple
         for geom in tool.iter("geom"):
             for fixture, kind in fixtures:
                 c = CONTACT_PARAMS[(config.tool, kind)]
-                ET.SubElement(contact, "pair", geom1=geom.get("name"), geom2=fixture, condim="3",
+                ET.SubElement(contact, "pair", geom1=geom.get("name", ""), geom2=fixture, condim="3",
                               friction=_fmt(c.friction, c.friction, c.torsional, c.rolling, c.rolling),
                               solref=_fmt(*c.solref), solimp=_fmt(*c.solimp))
 

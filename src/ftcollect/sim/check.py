@@ -84,9 +84,9 @@ def run_sim_check(*, seconds: float = 10.0, seed: int = 0, control_period: float
     with robot:
         for _ in range(hold):                               # hold still, tare the sensor
             tick()
-        half = slice(hold // 2, hold)
-        bias = tool_info.estimate_bias(np.array(wrenches[half]), np.array(rotations[half]))
-        at_rest = tool_info.compensate(np.array(wrenches[half]), np.array(rotations[half]), bias)
+        tare, rest = slice(0, hold // 2), slice(hold // 2, hold)   # tare on one half, show the other
+        bias = tool_info.estimate_bias(np.array(wrenches[tare]), np.array(rotations[tare]))
+        at_rest = tool_info.compensate(np.array(wrenches[rest]), np.array(rotations[rest]), bias)
 
         guide.set(PUSH_FORCE)                               # the known push
         for _ in range(hold):

@@ -67,6 +67,8 @@ class ManualContactGenerator:
         self._push = self._draw(start)
         self.pushes: list[Push] = [self._push]
         self._last: HandWrench | None = None    # reused while the magnitude is unchanged
+        self._last_f = 0.0
+        self._last_push: Push | None = None
 
     def _unit(self) -> np.ndarray:
         v = self._rng.standard_normal(3)

@@ -147,6 +147,7 @@ class SimRobot:
         self._tool_geoms = model.tool_geoms
         self._ft_site = model.ft_site
         self._tip_site = model.tool_tip_site if model.tool_tip_site is not None else None
+        self._hand_force: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._ft_buf = np.zeros(6)
         self._cross_buf = np.zeros(3)
         self._force_first = np.array([3, 4, 5, 0, 1, 2])
@@ -398,6 +399,7 @@ class SimRobot:
 
     def _sample(self) -> None:
         d = self._data
+        assert d is not None
         v = self._v
         q = v.qpos.copy()
         noise = self._next_noise()
