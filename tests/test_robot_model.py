@@ -96,6 +96,7 @@ def test_tool_mass_properties_are_known_to_the_code(models):
     assert pin_tool.tip.tolist() == pytest.approx([0, 0, 0.090])
     # pin tool: coupling com at 15 mm, pin at 60 mm
     assert pin_tool.com[2] == pytest.approx((0.102 * 0.015 + 0.0509 * 0.06) / 0.1529)
+    assert (sphere.radius, pin_tool.radius) == (0.025, 0.010)
     assert bare.mass == 0.0
     # the sensor housing weighs 0.3 kg on the robot side
     assert models["sphere"].mj.body("ft_sensor").mass[0] == pytest.approx(0.300)

@@ -80,7 +80,13 @@ class RobotModel:
             com = com - m.site_pos[self.ft_site]
         tip = (m.site_pos[self.tool_tip_site] - (m.site_pos[self.ft_site] if self.ft_site is not None
                else 0.0)) if self.tool_tip_site is not None else np.zeros(3)
-        return ToolInfo(name=self.scene.tool, mass=mass, com=com, tip=np.asarray(tip, dtype=float))
+        radius = 0.0
+        if self.tool_tip_site is not None and len(self.tool_geoms):
+            # the working geom: the one whose centre is nearest the tip
+            gap = np.linalg.norm(m.geom_pos[self.tool_geoms] - m.site_pos[self.tool_tip_site], axis=1)
+            radius = float(m.geom_size[self.tool_geoms[int(np.argmin(gap))], 0])
+        return ToolInfo(name=self.scene.tool, mass=mass, com=com, tip=np.asarray(tip, dtype=float),
+                        radius=radius)
 
     def home(self) -> np.ndarray:
         """The `home` keyframe's joint positions (rad)."""

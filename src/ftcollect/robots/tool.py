@@ -15,13 +15,14 @@ class ToolInfo:
 
     name: the tool's description name (None when only the sensor is mounted). mass and com
     cover the tool body beyond the measurement frame. tip is the tool's working point
-    (sphere centre, pin end face).
+    (sphere centre, pin end face), radius that of the geom there.
     """
 
     name: str | None
     mass: float
     com: np.ndarray      # (3,) m, sensor frame
     tip: np.ndarray      # (3,) m, sensor frame
+    radius: float = 0.0  # m, of the working geom around the tip (sphere 25 mm, pin 10 mm)
 
     def gravity_wrench(self, rotation: np.ndarray, gravity: np.ndarray = GRAVITY) -> np.ndarray:
         """(..., 6) [N, Nm] the tool's weight puts on the sensor, in the sensor frame.

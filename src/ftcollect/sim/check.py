@@ -97,7 +97,7 @@ def run_sim_check(*, seconds: float = 10.0, seed: int = 0, control_period: float
         guide.release()
 
         n = int(round(seconds / dt))                        # motion with random pushes
-        manual = ManualContactGenerator(seed, start=robot.time)
+        manual = ManualContactGenerator(seed, start=robot.time, contact_radius=tool_info.radius)
         robot.hand = manual
         q0 = robot.read_state().position
         setpoints = smooth_joint_motion(q0, n, dt, seed=seed, limits=model.position_limits)

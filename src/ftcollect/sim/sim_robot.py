@@ -9,6 +9,11 @@ joint torque. At the end of the period the robot
 samples encoder-quantized positions, motor currents (MotorCurrentModel) and the F/T reading
 (FTSensorModel). The simulator-only ground truth comes from `truth()`, never from
 `read_state()`.
+
+Sampling: positions are those at the end of the period; servo torques, currents, the F/T
+reading and the contact part of the ground truth come from the forces MuJoCo computed for
+the period's last physics step, 1 ms earlier (it computes forces before integrating). A
+real controller has a comparable skew between its encoder and current samples.
 """
 
 from __future__ import annotations
