@@ -60,7 +60,7 @@ def run(model: RobotModel, setpoints: np.ndarray, hand, start: np.ndarray) -> tu
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per episode")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     dt = 0.01
     n = int(args.seconds / dt)

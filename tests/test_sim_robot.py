@@ -277,3 +277,30 @@ def test_true_contact_wrench_matches_the_compensated_reading_when_pressing(model
     assert truths[sliding, 2].max() < -20.0                # the plate pushes up: -z of the sensor
     assert np.abs(truths[sliding, 1]).max() > 5.0          # and drags along the slide
     np.testing.assert_allclose(comp[sliding], truths[sliding], atol=0.5)
+
+
+def _run_into_joint_limit(model: RobotModel, contact_sleep: bool) -> np.ndarray:
+    """Joint 5 ramps at 1 rad/s up to its limit and stops dead there: the servo overshoots
+    into the limit constraint, after a long stretch with no constraint near."""
+    with SimRobot(model, seed=0, contact_sleep=contact_sleep) as robot:
+        q = robot.read_state().position
+        hi = model.position_limits[4, 1]
+        out = []
+        for _ in range(120):
+            q = q.copy()
+            q[4] = min(q[4] + 0.01, hi)
+            robot.send_setpoint(q)
+            robot.step()
+            out.append(robot.truth().position)
+        for _ in range(30):
+            robot.step()
+            out.append(robot.truth().position)
+    return np.array(out)
+
+
+def test_constraint_sleep_keeps_joint_limits_exact(sphere):
+    awake = _run_into_joint_limit(sphere, contact_sleep=False)
+    asleep = _run_into_joint_limit(sphere, contact_sleep=True)
+    hi = sphere.position_limits[4, 1]
+    assert awake[:, 4].max() > hi                           # the limit constraint did engage
+    np.testing.assert_array_equal(asleep, awake)

@@ -27,13 +27,12 @@ import numpy as np
 from ftcollect.errors import RobotStateError, SetpointError
 from ftcollect.robot import RobotState
 from ftcollect.robots.model import RobotModel
+from ftcollect.sim.constraint_sleep import ConstraintSleep
 from ftcollect.sim.current_model import MotorCurrentModel
 from ftcollect.sim.ft_sensor import FTSensorModel
 from ftcollect.sim.hands import Hand
 
 _NOISE_BLOCK = 1024  # rows of pre-drawn noise: one draw per 1024 periods instead of each
-_CONTACT_OFF = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
-_OFF, _PAIRS, _ALL = 0, 1, 2    # collision detection modes of the contact sleep
 
 
 class _Views:
@@ -55,24 +54,6 @@ class _Views:
         self.tip = d.site_xpos[tip_site] if tip_site is not None else d.xpos[tool]
         self.ft_pos = d.site_xpos[ft_site] if ft_site is not None else None
         self.ft_mat = d.site_xmat[ft_site] if ft_site is not None else None
-
-
-def _joint_reach(m: mujoco.MjModel, n: int) -> np.ndarray:
-    """(n,) m: for each joint, a bound on how far any colliding geom moved by it can be from
-    its axis, in any configuration (sum of the body offsets down the chain + geom extent)."""
-    reach = np.zeros(n)
-    for g in range(m.ngeom):
-        if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
-            continue
-        b = m.geom_bodyid[g]
-        length = float(np.linalg.norm(m.geom_pos[g])) + float(m.geom_rbound[g])
-        while b > 0:
-            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
-                if j < n:
-                    reach[j] = max(reach[j], length)
-            length += float(np.linalg.norm(m.body_pos[b]))
-            b = m.body_parentid[b]
-    return reach
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -106,16 +87,10 @@ class SimRobot:
     seed fixes every noise source (currents, F/T noise and bias); hands carry their own
     seeds. start: initial joint positions (rad), default the model's `home` keyframe.
 
-    contact_sleep: skip MuJoCo's collision detection while no pair of geoms that can touch
-    can have closed the distance found by the last guard check (the nearest pair within
-    GUARD_DISTANCE), given joint speeds and each joint's reach; while only tool/fixture
-    <pair>s are near (the tool on the plate), skip the broad phase of the other geoms.
-    Detection would find nothing more, so the physics is the same (a test holds
-    trajectories equal) and runs faster. contact_periods counts the periods with
-    detection on.
+    contact_sleep: skip the collision and constraint stages that cannot find anything in
+    a period (sim/constraint_sleep.py); the physics is the same, bit for bit (tested), and
+    free motion runs ~1.4x faster.
     """
-
-    GUARD_DISTANCE = 0.06   # m, how far the guard check looks
 
     def __init__(self, model: RobotModel, *, control_period: float | None = None, seed: int = 0,
                  hand: Hand | None = None, start: np.ndarray | None = None,
@@ -131,6 +106,10 @@ class SimRobot:
         self.position_limits = model.position_limits
         self.velocity_limits = model.params.velocity_limit
         self._min_velocity_limit = float(self.velocity_limits.min())
+        self._lo = self.position_limits[:, 0].copy()
+        self._hi = self.position_limits[:, 1].copy()
+        self._shape = (model.nq,)
+        self._inv_period = 1.0 / self.control_period
         self.seed = seed
         self.hand = hand
         self._start = model.home() if start is None else np.asarray(start, dtype=float)
@@ -157,7 +136,6 @@ class SimRobot:
         self._cross_buf = np.zeros(3)
         self._force_first = np.array([3, 4, 5, 0, 1, 2])
         self.contact_sleep = contact_sleep
-        self.contact_periods = 0
 
     # -- lifecycle ---------------------------------------------------------------------
     def connect(self) -> None:
@@ -169,19 +147,6 @@ class SimRobot:
         d = mujoco.MjData(m)
         # the F/T reading is computed once per period from cfrc_int, not at every physics step
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
-        if self.contact_sleep:
-            self._guard = copy.copy(self.model.mj)
-            # a dynamic pair's margin is the sum of its geoms' margins
-            self._guard.geom_margin[:] = self.GUARD_DISTANCE / 2
-            self._guard.pair_margin[:] = self.GUARD_DISTANCE
-            self._travel_per_speed = _joint_reach(m, n) * self.control_period
-            self._clearance = 0.0
-            self._contact_bits = {name: getattr(self._guard, name).copy() for name in
-                                  ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")}
-            self._switch_contacts(m, _ALL)
-            fixture_geoms = [m.geom(name).id for name, _ in self.model.fixtures]
-            self._fixture_geom_mask = np.isin(np.arange(m.ngeom), fixture_geoms)
-            self._tool_geom_mask = np.isin(np.arange(m.ngeom), self._tool_geoms)
         d.qpos[:n] = self._start
         d.act[:n] = self._start
         mujoco.mj_forward(m, d)
@@ -194,6 +159,12 @@ class SimRobot:
         self._draw_noise()
         self._current.reset(d.qpos[:n])
         self._data = d
+        self._sleep = None
+        if self.contact_sleep:
+            self._sleep = ConstraintSleep(
+                m, d, n, self.control_period, self._tool_geoms,
+                np.array([m.geom(name).id for name, _ in self.model.fixtures], dtype=int),
+                self.position_limits)
         self._v = _Views(d, n, self._tool, self._tool_root, self._ft_site, self._tip_site)
         self._q_cmd = d.qpos[:n].copy()
         self._zeros = np.zeros(n)
@@ -224,19 +195,22 @@ class SimRobot:
         return self._state
 
     def send_setpoint(self, position: np.ndarray, velocity: np.ndarray | None = None) -> None:
-        self._require_live()
+        if self._closed or self._data is None:
+            self._require_live()
         q = np.asarray(position, dtype=float)
-        n = self.model.nq
-        if q.shape != (n,):
-            raise SetpointError(f"setpoint must have shape ({n},) in joint order "
+        if q.shape != self._shape:
+            raise SetpointError(f"setpoint must have shape {self._shape} in joint order "
                                 f"{', '.join(self.joint_names)}; got shape {q.shape}")
-        self._check_position(q, "setpoint")
-        slope = (q - self._q_cmd) / self.control_period
-        self._check_velocity(slope, "setpoint step")
+        # hot path: one reduction each; NaN fails the comparisons too
+        if not ((q - self._lo) * (self._hi - q)).min() >= 0.0:
+            self._refuse_position(q, "setpoint")
+        slope = (q - self._q_cmd) * self._inv_period
+        if not np.abs(slope).max() <= self._min_velocity_limit:
+            self._check_velocity(slope, "setpoint step")
         if velocity is not None:
             qd = np.asarray(velocity, dtype=float)
-            if qd.shape != (n,) or not np.all(np.isfinite(qd)):
-                raise SetpointError(f"feed-forward velocity must be ({n},) finite values")
+            if qd.shape != self._shape or not np.all(np.isfinite(qd)):
+                raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
             self._check_velocity(qd, "feed-forward velocity")
         else:
             qd = slope
@@ -252,8 +226,8 @@ class SimRobot:
         m = self._m
         v = self._v
         self._apply_hand(d)
-        if self.contact_sleep:
-            self._set_contacts(m, d)
+        if self._sleep is not None:
+            self._sleep.before_step(self._slope)
         np.multiply(self._ff_gain, self._qd_ff, out=v.act)
         v.act += self._q_cmd
         v.ctrl[:] = self._slope
@@ -286,6 +260,13 @@ class SimRobot:
                         motor_torque=self._current.motor_torque.copy())
 
     @property
+    def contact_periods(self) -> int:
+        """Periods since connect with collision detection on (all of them without the sleep)."""
+        if self._sleep is None:
+            return int(round(self.time / self.control_period))
+        return self._sleep.awake_periods
+
+    @property
     def ft_saturated_samples(self) -> int:
         """How many F/T samples hit the sensor's range since connect."""
         return self._ft.saturated_samples if self._ft is not None else 0
@@ -296,22 +277,19 @@ class SimRobot:
             raise RobotStateError("the robot is not connected (or was closed); call connect() first")
 
     def _check_position(self, q: np.ndarray, what: str) -> None:
-        lo, hi = self.position_limits[:, 0], self.position_limits[:, 1]
-        # one reduction on the hot path; NaN fails the comparison too
-        if ((q - lo) * (hi - q)).min() >= 0.0:
-            return
-        bad = ~np.isfinite(q) | (q < lo) | (q > hi)
-        if bad.any():
-            j = int(np.flatnonzero(bad)[0])
-            raise SetpointError(
-                f"{what} for {self.joint_names[j]} is {q[j]:.6g} rad, outside its limits "
-                f"[{lo[j]:.6g}, {hi[j]:.6g}] rad; plan within RobotModel.position_limits "
-                "(setpoints are refused, never clipped)")
+        if not ((q - self._lo) * (self._hi - q)).min() >= 0.0:
+            self._refuse_position(q, what)
+
+    def _refuse_position(self, q: np.ndarray, what: str) -> None:
+        lo, hi = self._lo, self._hi
+        j = int(np.flatnonzero(~np.isfinite(q) | (q < lo) | (q > hi))[0])
+        raise SetpointError(
+            f"{what} for {self.joint_names[j]} is {q[j]:.6g} rad, outside its limits "
+            f"[{lo[j]:.6g}, {hi[j]:.6g}] rad; plan within RobotModel.position_limits "
+            "(setpoints are refused, never clipped)")
 
     def _check_velocity(self, qd: np.ndarray, what: str) -> None:
         limit = self.velocity_limits
-        if np.abs(qd).max() <= self._min_velocity_limit:
-            return
         bad = ~(np.abs(qd) <= limit * (1 + 1e-9))
         if bad.any():
             j = int(np.flatnonzero(bad)[0])
@@ -319,54 +297,6 @@ class SimRobot:
                 f"{what} for {self.joint_names[j]} needs {qd[j]:.6g} rad/s, beyond its velocity "
                 f"limit {limit[j]:.6g} rad/s (control period {self.control_period} s); "
                 "time-parametrize the motion within the limits")
-
-    def _set_contacts(self, m: mujoco.MjModel, d: mujoco.MjData) -> None:
-        # Bound on how much closer any two geoms can get this period: sum_i |qd_i| reach_i T,
-        # qd the larger of the present speed and the commanded slope, +25 % for the
-        # acceleration inside the period. (For two links, only the joints between them count,
-        # which this sum over all joints covers.)
-        speed = np.maximum(np.abs(self._v.qvel), np.abs(self._slope))
-        travel = 1.25 * float(speed @ self._travel_per_speed)
-        if self._clearance > travel:
-            self._clearance -= travel           # nothing asleep can touch this period
-            if self._contact_mode != _OFF:
-                self.contact_periods += 1
-            return
-        # Guard check: every pair within GUARD_DISTANCE, with its distance. Geom poses are
-        # those of the last physics step; the 25 % on the travel covers that millisecond.
-        mujoco.mj_collision(self._guard, d)
-        dynamic_clear = pair_clear = self.GUARD_DISTANCE
-        if d.ncon:
-            geoms = d.contact.geom[: d.ncon]
-            dist = d.contact.dist[: d.ncon]
-            paired = self._tool_geom_mask[geoms].any(axis=1) & self._fixture_geom_mask[geoms].any(axis=1)
-            if paired.any():
-                pair_clear = float(dist[paired].min())
-            if not paired.all():
-                dynamic_clear = float(dist[~paired].min())
-        near = 2.0 * travel
-        if dynamic_clear <= near:
-            mode, self._clearance = _ALL, 0.0
-        elif pair_clear <= near:
-            mode, self._clearance = _PAIRS, dynamic_clear - travel
-        else:
-            mode, self._clearance = _OFF, min(dynamic_clear, pair_clear) - travel
-        if mode != self._contact_mode:
-            self._switch_contacts(m, mode)
-        if mode != _OFF:
-            self.contact_periods += 1
-
-    def _switch_contacts(self, m: mujoco.MjModel, mode: int) -> None:
-        """OFF: no collision detection; PAIRS: only the tool/fixture <pair>s (no broad phase);
-        ALL: everything, as compiled."""
-        if mode == _OFF:
-            m.opt.disableflags |= _CONTACT_OFF
-        else:
-            m.opt.disableflags &= ~_CONTACT_OFF
-        dynamic = mode == _ALL
-        for name, saved in self._contact_bits.items():
-            getattr(m, name)[:] = saved if dynamic else 0
-        self._contact_mode = mode
 
     def _apply_hand(self, d: mujoco.MjData) -> None:
         hw = self.hand.wrench(d.time) if self.hand is not None else None
