@@ -1,8 +1,9 @@
 """Real-time factor of the simulated robot under the 100 Hz control loop.
 
-Two episodes, run side by side in one process:
+Three episodes, run side by side (interleaved) in one process:
   free     the arm follows a smooth low-speed joint trajectory from `home` (peak 0.3 rad/s
-           per joint, sim.check.smooth_joint_motion) while the manual-contact generator pushes on the sphere;
+           per joint, sim.check.smooth_joint_motion), nothing touching it;
+  pushed   the same, while the manual-contact generator pushes on the sphere (FSDS);
   sliding  the sphere is pressed ~2 mm into the steel plate and slid along a 0.2 m line at
            20 mm/s, back and forth (setpoints by damped-least-squares IK, computed up front).
 The loop is what a recipe does: read state, compute setpoint, send it, step, keep a row.
@@ -71,15 +72,18 @@ def main() -> None:
                                  limits=free_model.position_limits)
     slide_q = sliding_trajectory(slide_model, n, dt)
 
-    results: dict[str, list[float]] = {"free": [], "sliding": []}
+    episodes = {
+        "free": lambda: run(free_model, free_q, None, free_model.home()),
+        "pushed": lambda: run(free_model, free_q, ManualContactGenerator(seed=3), free_model.home()),
+        "sliding": lambda: run(slide_model, slide_q[1:], None, slide_q[0]),
+    }
+    results: dict[str, list[float]] = {name: [] for name in episodes}
     contact = {}
     for _ in range(args.repeats):
-        rtf, c, _ = run(free_model, free_q, ManualContactGenerator(seed=3), free_model.home())
-        results["free"].append(rtf)
-        contact["free"] = c
-        rtf, c, _ = run(slide_model, slide_q[1:], None, slide_q[0])
-        results["sliding"].append(rtf)
-        contact["sliding"] = c
+        for name, episode in episodes.items():
+            rtf, c, _ = episode()
+            results[name].append(rtf)
+            contact[name] = c
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     for name, values in results.items():
         print(f"{name:8s} real-time factor: median {np.median(values):6.1f}x  "

@@ -30,15 +30,12 @@ class MotorCurrentModel:
         self.drive = drive
         d = drive
         n = len(d.coulomb)
-        # slip of each Maxwell element as a fraction of its width, in [-1, 1]
-        self._slip = np.zeros_like(d.hysteresis_stiffness)
         self._element_torque = d.hysteresis_stiffness * d.hysteresis_widths  # (n, m) Nm at +-1
-        # the bank's elements share its saturated torque equally (params.py builds it so)
-        m = d.hysteresis_widths.size
-        if not np.allclose(self._element_torque, d.hysteresis_amplitude[:, None] / m):
-            raise ValueError("MotorCurrentModel expects Maxwell elements of equal share")
-        self._share = np.full(m, 1.0 / m)
-        self._inv_width = 1.0 / d.hysteresis_widths
+        # the update keeps each element's torque k_ij delta_ij (elements x joints), which
+        # saturates at +-k_ij w_j: the bank's torque is then one sum
+        self._bound = self._element_torque.T.copy()
+        self._stiffness = d.hysteresis_stiffness.T.copy()
+        self._torque = np.zeros_like(self._bound)
         self._q_prev = np.zeros(n)
         self._inv_kt = 1.0 / d.torque_constant
         self._neg_inv_vs2 = -1.0 / d.stribeck_velocity ** 2
@@ -53,13 +50,14 @@ class MotorCurrentModel:
         """Start at joint positions q (rad) with relaxed hysteresis elements (or the given
         slip, (n, m) fractions of each element's width)."""
         self._q_prev = np.array(q, dtype=float)
-        self._slip = np.zeros_like(self._element_torque) if slip is None \
+        fraction = np.zeros_like(self._element_torque) if slip is None \
             else np.clip(np.array(slip, dtype=float), -1.0, 1.0)
+        self._torque = (fraction * self._element_torque).T.copy()
 
     @property
     def hysteresis_torque(self) -> np.ndarray:
         """The present torque of each joint's Maxwell-slip bank (Nm)."""
-        return (self._slip * self._element_torque).sum(axis=1)
+        return self._torque.sum(axis=0)
 
     def noise_counts(self, draws: np.ndarray) -> np.ndarray:
         """Current noise in LSB counts from standard normal draws (..., n): sigma xi / LSB."""
@@ -72,16 +70,16 @@ class MotorCurrentModel:
         tau_servo: (n,) Nm transmitted by the servo. noise_counts: (n,) from `noise_counts`.
         """
         d = self.drive
-        slip = self._slip
-        slip += (q - self._q_prev)[:, None] * self._inv_width
-        np.minimum(slip, 1.0, out=slip)
-        np.maximum(slip, -1.0, out=slip)
+        torque = self._torque                    # (m, n): element torques k_ij delta_ij
+        torque += (q - self._q_prev) * self._stiffness
+        np.minimum(torque, self._bound, out=torque)
+        np.maximum(torque, -self._bound, out=torque)
         self._q_prev = q
         coulomb = d.coulomb + d.load_coefficient * np.abs(tau_servo)
         coulomb += d.stribeck * np.exp(qd * qd * self._neg_inv_vs2)
         friction = coulomb * np.tanh(qd * self._inv_veps)
         friction += d.viscous * qd
-        friction += (slip @ self._share) * d.hysteresis_amplitude
+        friction += np.add.reduce(torque, axis=0)
         self.friction_torque = friction
         motor = d.ripple_amplitude * np.sin(self._ripple_wavenumber * q)
         motor += tau_servo
