@@ -5,10 +5,9 @@ ramps its target linearly from the previous setpoint to the new one with velocit
 feed-forward, inside one `mj_step(nstep=...)` call: the integrator actuators carry the
 ramp (act = q_prev + (kv/kp) qd_ff, ctrl = slope), and the controller's model-based
 feed-forward (gravity + Coriolis of arm and tool at the period's start) is applied as a
-joint torque. At the end of the period the robot
-samples encoder-quantized positions, motor currents (MotorCurrentModel) and the F/T reading
-(FTSensorModel). The simulator-only ground truth comes from `truth()`, never from
-`read_state()`.
+joint torque. At the end of the period the robot samples encoder-quantized positions,
+motor currents (MotorCurrentModel) and the F/T reading (FTSensorModel). The
+simulator-only ground truth comes from `truth()`, never from `read_state()`.
 
 Sampling: positions are those at the end of the period; servo torques, currents, the F/T
 reading and the contact part of the ground truth come from the forces MuJoCo computed for
@@ -89,7 +88,8 @@ class SimRobot:
 
     contact_sleep: skip the collision and constraint stages that cannot find anything in
     a period (sim/constraint_sleep.py); the physics is the same, bit for bit (tested), and
-    free motion runs ~1.4x faster.
+    the free-motion tick loop runs ~1.2x faster (171x vs 140x real time, measured side by
+    side).
     """
 
     def __init__(self, model: RobotModel, *, control_period: float | None = None, seed: int = 0,
@@ -114,6 +114,7 @@ class SimRobot:
         self.hand = hand
         self._start = model.home() if start is None else np.asarray(start, dtype=float)
         self._data: mujoco.MjData | None = None
+        self._sleep: ConstraintSleep | None = None
         self._state: RobotState | None = None
         self._closed = False
 
