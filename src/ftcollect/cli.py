@@ -50,7 +50,8 @@ def sim_check(seconds: float, seed: int, control_rate: float, tool: str) -> None
     click.echo(f"VS060 in MuJoCo, tool {tool}, control period {r.control_period * 1e3:g} ms, "
                f"physics 1 kHz, seed {seed}")
     click.echo(f"  motion phase: {r.motion_seconds:g} s simulated at {r.real_time_factor:.0f}x real "
-               f"time; {r.pushes} manual pushes; contact detection on in {r.contact_periods} periods")
+               f"time (tick loop reading the ground truth too); {r.pushes} manual pushes; "
+               f"collision detection on in {r.contact_periods} periods")
     click.echo(f"\n  {'motor currents [A]':<34s}{joints}")
     click.echo(_row("peak |i|", r.peak_current))
     click.echo(_row("rated", r.rated_current))
