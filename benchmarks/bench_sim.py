@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from ftcollect.planners import solve_ik
+from ftcollect.planners import solve_ik_path
 from ftcollect.robots import Plate, RobotModel, SceneConfig
 from ftcollect.sim import ManualContactGenerator, SimRobot
 from ftcollect.sim.check import smooth_joint_motion
@@ -35,12 +35,8 @@ def sliding_trajectory(model: RobotModel, n: int, dt: float, depth: float = 0.00
     s = np.clip(t - 1.0, 0.0, None)
     y = 0.1 * np.sin(2 * np.pi * s * 0.02 / (4 * 0.1))      # 20 mm/s along a 0.2 m stroke
     down = np.diag([1.0, -1.0, -1.0])                       # tool z pointing down
-    q = model.home()
-    out = np.empty((n, 6))
-    for k in range(n):
-        q = solve_ik(model, "tool_tip", down, np.array([plate.pos[0], plate.pos[1] + y[k], z[k]]), q)
-        out[k] = q
-    return out
+    tip = np.column_stack([np.full(n, plate.pos[0]), plate.pos[1] + y, z])
+    return solve_ik_path(model, "tool_tip", down, tip, model.home())
 
 
 def run(model: RobotModel, setpoints: np.ndarray, hand, start: np.ndarray) -> tuple[float, int, int]:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from ftcollect.planners import solve_ik
+from ftcollect.planners import solve_ik_path
 from ftcollect.robots import Hole, Plate, RobotModel, SceneConfig
 from ftcollect.sim import SimRobot
 
@@ -23,10 +23,8 @@ def _descend_into_hole(model: RobotModel, hole: Hole, tilt_deg: float, offset: f
     """Tip from 3 mm above the rim down to 18 mm deep at 5 mm/s, then 1 s holding there."""
     rot = DOWN @ Rotation.from_euler("x", tilt_deg, degrees=True).as_matrix()
     depth_cmd = np.concatenate([np.linspace(-0.003, 0.018, 420), np.full(100, 0.018)])
-    q, setpoints = model.home(), []
-    for z in depth_cmd:
-        q = solve_ik(model, "tool_tip", rot, np.array([hole.pos[0] + offset, hole.pos[1], hole.pos[2] - z]), q)
-        setpoints.append(q)
+    tip = np.array([hole.pos[0] + offset, hole.pos[1], 0.0]) + np.outer(hole.pos[2] - depth_cmd, [0, 0, 1])
+    setpoints = solve_ik_path(model, "tool_tip", rot, tip, model.home())
     depth, force = [], []
     with SimRobot(model, start=setpoints[0]) as robot:
         for q in setpoints[1:]:
@@ -59,10 +57,8 @@ def test_sphere_slides_on_the_plate_without_chatter():
     # 2 mm into the plate, then 0.1 m at 20 mm/s
     path = [(0.0, 0.025 + 0.003 - 0.005 * min(k / 100, 1.0)) for k in range(150)]
     path += [(0.0002 * k, 0.023) for k in range(500)]
-    q, setpoints = model.home(), []
-    for dy, z in path:
-        q = solve_ik(model, "tool_tip", DOWN, np.array([plate.pos[0], plate.pos[1] + dy, plate.pos[2] + z]), q)
-        setpoints.append(q)
+    tip = np.array([[plate.pos[0], plate.pos[1] + dy, plate.pos[2] + z] for dy, z in path])
+    setpoints = solve_ik_path(model, "tool_tip", DOWN, tip, model.home())
     normal, drag = [], []
     with SimRobot(model, start=setpoints[0]) as robot:
         for q in setpoints[1:]:

@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from ftcollect.errors import RobotStateError, SetpointError
-from ftcollect.planners import solve_ik
+from ftcollect.planners import solve_ik_path
 from ftcollect.robot import Robot
 from ftcollect.robots import RobotModel
 from ftcollect.sim import GuidingHand, ManualContactGenerator, SimRobot
@@ -236,11 +236,8 @@ def _touch_and_slide(model: RobotModel, contact_sleep: bool):
     down = np.diag([1.0, -1.0, -1.0])
     plate = model.scene.plate
     path = [(0.0, 0.085 - 0.0003 * k) for k in range(210)] + [(0.0005 * k, 0.022) for k in range(150)]
-    q = model.home()
-    setpoints = []
-    for dy, dz in path:
-        q = solve_ik(model, "tool_tip", down, np.array([plate.pos[0], plate.pos[1] + dy, plate.pos[2] + dz]), q)
-        setpoints.append(q)
+    tip = np.array([[plate.pos[0], plate.pos[1] + dy, plate.pos[2] + dz] for dy, dz in path])
+    setpoints = solve_ik_path(model, "tool_tip", down, tip, model.home())
     with SimRobot(model, seed=2, contact_sleep=contact_sleep, start=setpoints[0],
                   hand=ManualContactGenerator(seed=4)) as robot:
         positions, wrenches, truths = [], [], []

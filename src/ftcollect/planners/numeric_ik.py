@@ -44,3 +44,15 @@ def solve_ik(model: RobotModel, frame: str, rotation: np.ndarray, position: np.n
         q = q + dq * min(1.0, max_step / max(float(np.abs(dq).max()), 1e-300))
     raise IKError(f"IK for {frame!r} did not converge in {max_iter} steps from seed "
                   f"{np.round(np.asarray(seed), 4).tolist()}; the pose may be out of reach")
+
+
+def solve_ik_path(model: RobotModel, frame: str, rotation: np.ndarray, positions: np.ndarray,
+                  seed: np.ndarray, *, tol: float = 1e-10, max_iter: int = 200) -> np.ndarray:
+    """(k, n) joint positions putting `frame` at each of `positions` (k, 3) m with a fixed
+    `rotation`, each solve seeded by the previous one (the path stays on one IK branch)."""
+    out = np.empty((len(positions), model.nq))
+    q = np.asarray(seed, dtype=float)
+    for k, p in enumerate(np.asarray(positions, dtype=float)):
+        q = solve_ik(model, frame, rotation, p, q, tol=tol, max_iter=max_iter)
+        out[k] = q
+    return out
