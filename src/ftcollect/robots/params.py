@@ -71,6 +71,7 @@ class RobotParams:
     acceleration_limit: np.ndarray     # rad/s^2
     drive: DriveParams
     source_text: str                   # the file as read, for the model hash
+    opw: dict[str, object] | None = None   # [opw] table: analytic IK parameters, if the arm has one
 
     @classmethod
     def load(cls, robot: str) -> RobotParams:
@@ -114,6 +115,7 @@ class RobotParams:
             velocity_limit=_vec(lim, "velocity", n, where),
             acceleration_limit=_vec(lim, "acceleration", n, where),
             drive=drive, source_text=data_path(robot, "params.toml").read_text(),
+            opw=raw.get("opw"),
         )
 
 

@@ -1,0 +1,139 @@
+"""Inverse kinematics of a RobotModel's tool: analytic (OPW) branches, limits, singularities.
+
+`ArmIK(model, frame="tool_tip")` solves for the pose of any frame rigidly attached to the
+flange (the tool tip, the F/T frame, the flange itself). The analytic solver gives all 8
+branches; joint limits are applied per joint with its 2*pi equivalents (joints 4 and 6
+turn more than a full revolution), and the solution nearest a seed is picked. Each
+solution is refined by damped least squares on the Pinocchio model, which is what serves
+robots without an analytic solver.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ftcollect.planners.numeric_ik import IKError, solve_ik
+from ftcollect.planners.opw import Branch, IKSolution, OPWKinematics, OPWParameters
+from ftcollect.robots.model import RobotModel
+
+
+@dataclass(frozen=True, slots=True)
+class SingularityMargins:
+    """How far a configuration is from the arm's three singularities."""
+
+    wrist: float      # rad, |theta5| (the wrist axes 4 and 6 align at 0)
+    shoulder: float   # m, wrist centre's distance from the joint-1 axis
+    elbow: float      # rad, |theta3 - theta3_stretched|
+
+    def clear_of(self, wrist: float, shoulder: float, elbow: float) -> bool:
+        return self.wrist >= wrist and self.shoulder >= shoulder and self.elbow >= elbow
+
+
+class ArmIK:
+    """IK for `frame` of `model`; the robot's params.toml must have an [opw] table."""
+
+    def __init__(self, model: RobotModel, frame: str = "tool_tip") -> None:
+        raw = model.params.opw
+        if raw is None:
+            raise IKError(f"robot {model.params.name!r} has no [opw] table in its params.toml; "
+                          "use planners.solve_ik (numeric) for it")
+        self.model = model
+        self.frame = frame
+        self.kin = OPWKinematics(OPWParameters(**raw))  # type: ignore[arg-type]
+        flange_r, flange_p = model.frame_pose(np.zeros(model.nq), model.params.flange_site)
+        frame_r, frame_p = model.frame_pose(np.zeros(model.nq), frame)
+        # fixed transform flange -> frame, and its inverse
+        self._r_ff = flange_r.T @ frame_r
+        self._p_ff = flange_r.T @ (frame_p - flange_p)
+        self._lo, self._hi = model.position_limits[:, 0], model.position_limits[:, 1]
+
+    # -- forward ------------------------------------------------------------------------
+    def forward(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(R (3, 3), p (3,) m) of the frame at q (analytic)."""
+        r, p = self.kin.forward(q)
+        return r @ self._r_ff, p + r @ self._p_ff
+
+    def branch_of(self, q: np.ndarray) -> Branch:
+        return self.kin.branch_of(q)
+
+    # -- inverse ------------------------------------------------------------------------
+    def all_solutions(self, rotation: np.ndarray, position: np.ndarray) -> list[IKSolution]:
+        """The analytic solutions for the frame pose, raw angles in (-pi, pi], no limits."""
+        rotation = np.asarray(rotation, dtype=float)
+        flange_r = rotation @ self._r_ff.T
+        flange_p = np.asarray(position, dtype=float) - flange_r @ self._p_ff
+        return self.kin.inverse(flange_r, flange_p)
+
+    def solutions(self, rotation: np.ndarray, position: np.ndarray,
+                  seed: np.ndarray | None = None) -> list[IKSolution]:
+        """Solutions within the joint limits, each joint at the 2*pi equivalent nearest the
+        seed (default: nearest zero)."""
+        ref = np.zeros(self.model.nq) if seed is None else np.asarray(seed, dtype=float)
+        out = []
+        for s in self.all_solutions(rotation, position):
+            q = self._nearest_equivalent(s.q, ref)
+            if q is not None:
+                out.append(IKSolution(q=q, branch=s.branch))
+        return out
+
+    def solve(self, rotation: np.ndarray, position: np.ndarray, *, branch: Branch | None = None,
+              seed: np.ndarray | None = None, refine: bool = True) -> IKSolution:
+        """The solution nearest the seed, on `branch` if given. Raises IKError saying why
+        there is none: out of reach, beyond the joint limits, or not on that branch."""
+        raw = self.all_solutions(rotation, position)
+        if not raw:
+            raise IKError(f"pose at {np.round(position, 4).tolist()} m is out of the arm's reach "
+                          "(no IK solution on any branch)")
+        candidates = self.solutions(rotation, position, seed)
+        if branch is not None:
+            on_branch = [s for s in candidates if s.branch == branch]
+            if not on_branch:
+                have = ", ".join(sorted({str(s.branch) for s in candidates})) or "none"
+                raise IKError(f"pose at {np.round(position, 4).tolist()} m has no solution within "
+                              f"the joint limits on branch {branch}; branches within limits: {have}")
+            candidates = on_branch
+        if not candidates:
+            raise IKError(f"pose at {np.round(position, 4).tolist()} m is reachable only beyond the "
+                          "joint limits")
+        ref = np.zeros(self.model.nq) if seed is None else np.asarray(seed, dtype=float)
+        best = min(candidates, key=lambda s: float(np.abs(s.q - ref).sum()))
+        if refine:
+            q = solve_ik(self.model, self.frame, rotation, position, best.q, tol=1e-12, max_iter=20)
+            best = IKSolution(q=q, branch=best.branch)
+        return best
+
+    def _nearest_equivalent(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray | None:
+        # per joint, q + 2*pi*k nearest ref within [lo, hi]
+        two_pi = 2 * math.pi
+        k = np.round((ref - q) / two_pi)
+        cand = q + two_pi * k
+        for _ in range(2):
+            below = cand < self._lo
+            above = cand > self._hi
+            cand = np.where(below, cand + two_pi, np.where(above, cand - two_pi, cand))
+        if np.any(cand < self._lo) or np.any(cand > self._hi):
+            return None
+        return cand
+
+    # -- singularities --------------------------------------------------------------------
+    def singularity_margins(self, q: np.ndarray) -> SingularityMargins:
+        q = np.asarray(q, dtype=float)
+        theta = (q + np.asarray(self.kin.p.offsets)) * np.asarray(self.kin.p.signs)
+        wc = self.kin.wrist_centre(q)
+        return SingularityMargins(
+            wrist=abs(math.atan2(math.sin(theta[4]), math.cos(theta[4]))),
+            shoulder=math.hypot(wc[0], wc[1]),
+            elbow=abs(math.atan2(math.sin(theta[2] - self.kin.elbow_singular_theta3),
+                                 math.cos(theta[2] - self.kin.elbow_singular_theta3))))
+
+    def manipulability(self, q: np.ndarray) -> float:
+        """Yoshikawa's sqrt(det(J J^T)) of the frame's 6-D Jacobian at q."""
+        pm = self.model.pin
+        data = pm.createData()
+        jac = pin.computeFrameJacobian(pm, data, np.asarray(q, dtype=float),
+                                       pm.getFrameId(self.frame), pin.LOCAL_WORLD_ALIGNED)
+        return float(math.sqrt(max(np.linalg.det(jac @ jac.T), 0.0)))
