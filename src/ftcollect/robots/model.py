@@ -88,6 +88,26 @@ class RobotModel:
         return ToolInfo(name=self.scene.tool, mass=mass, com=com, tip=np.asarray(tip, dtype=float),
                         radius=radius)
 
+    @property
+    def joint_reach(self) -> np.ndarray:
+        """(n,) m: for each joint, a bound on how far any colliding geom moved by it can be
+        from its axis in any configuration (the body offsets down the chain + geom extent).
+        A joint step dq moves no geom more than sum_i |dq_i| reach_i."""
+        m = self.mj
+        reach = np.zeros(self.nq)
+        for g in range(m.ngeom):
+            if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
+                continue
+            b = m.geom_bodyid[g]
+            length = float(np.linalg.norm(m.geom_pos[g])) + float(m.geom_rbound[g])
+            while b > 0:
+                for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+                    if j < self.nq:
+                        reach[j] = max(reach[j], length)
+                length += float(np.linalg.norm(m.body_pos[b]))
+                b = m.body_parentid[b]
+        return reach
+
     def home(self) -> np.ndarray:
         """The `home` keyframe's joint positions (rad)."""
         return self.mj.key("home").qpos[: self.nq].copy()

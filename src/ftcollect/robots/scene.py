@@ -20,6 +20,7 @@ import xml.etree.ElementTree as ET
 import dataclasses
 from dataclasses import dataclass, field
 from importlib import resources
+from collections.abc import Mapping
 from typing import Any, Literal
 
 from ftcollect.errors import RobotDescriptionError
@@ -124,13 +125,14 @@ class SceneConfig:
             robot=raw.get("robot", "vs060"),
             tool=raw.get("tool", "sphere50"),
             ft_sensor=bool(raw.get("ft_sensor", True)),
-            table=None if table is False else _build(Table, table),
-            plate=None if plate in (None, False) else _build(Plate, plate),
-            holes=tuple(_build(Hole, h) for h in raw.get("holes", ())),
+            table=None if table is False else fixture_from_dict(Table, table),
+            plate=None if plate in (None, False) else fixture_from_dict(Plate, plate),
+            holes=tuple(fixture_from_dict(Hole, h) for h in raw.get("holes", ())),
         )
 
 
-def _build(kind: type, raw: dict) -> Any:
+def fixture_from_dict(kind: type, raw: Mapping[str, Any]) -> Any:
+    """A Table, Plate or Hole from a mapping as read from TOML (lists become tuples)."""
     names = {f.name for f in dataclasses.fields(kind)}
     unknown = set(raw) - names
     if unknown:

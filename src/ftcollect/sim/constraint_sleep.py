@@ -16,8 +16,8 @@ module decides, from a guard check, what can possibly engage during the period:
 with every margin widened to GUARD_DISTANCE) gives the distance of every pair closer than
 that; the bound on how much closer two geoms can get in one period is
 1.25 T sum_i reach_i max(|qd_i|, |slope_i|), with reach_i a bound on how far any colliding
-geom moved by joint i can be from its axis. The clearance found is spent period by period
-and the guard runs again only when it is used up. What is skipped would have found
+geom moved by joint i can be from its axis (RobotModel.joint_reach). The clearance found
+is spent period by period and the guard runs again only when it is used up. What is skipped would have found
 nothing, so trajectories are bit-identical with and without the sleep (tested).
 """
 
@@ -34,24 +34,6 @@ OFF, PAIRS, ALL = 0, 1, 2
 _COLLISION_BITS = ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")
 
 
-def joint_reach(m: mujoco.MjModel, n: int) -> np.ndarray:
-    """(n,) m: for each joint, a bound on how far any colliding geom moved by it can be from
-    its axis, in any configuration (sum of the body offsets down the chain + geom extent)."""
-    reach = np.zeros(n)
-    for g in range(m.ngeom):
-        if m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0:
-            continue
-        b = m.geom_bodyid[g]
-        length = float(np.linalg.norm(m.geom_pos[g])) + float(m.geom_rbound[g])
-        while b > 0:
-            for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
-                if j < n:
-                    reach[j] = max(reach[j], length)
-            length += float(np.linalg.norm(m.body_pos[b]))
-            b = m.body_parentid[b]
-    return reach
-
-
 class ConstraintSleep:
     """Decides, once per control period, which constraint stages of `m` run (see module)."""
 
@@ -60,7 +42,7 @@ class ConstraintSleep:
 
     def __init__(self, m: mujoco.MjModel, d: mujoco.MjData, n: int, period: float,
                  tool_geoms: np.ndarray, fixture_geoms: np.ndarray,
-                 position_limits: np.ndarray) -> None:
+                 position_limits: np.ndarray, reach: np.ndarray) -> None:
         self._m, self._d = m, d
         self._qpos, self._qvel = d.qpos[:n], d.qvel[:n]
         self._guard = copy.copy(m)
@@ -68,7 +50,7 @@ class ConstraintSleep:
         self._guard.geom_margin[:] = self.GUARD_DISTANCE / 2
         self._guard.pair_margin[:] = self.GUARD_DISTANCE
         self._collision_bits = {name: getattr(m, name).copy() for name in _COLLISION_BITS}
-        self._travel_per_speed = self.ACCELERATION_SLACK * period * joint_reach(m, n)
+        self._travel_per_speed = self.ACCELERATION_SLACK * period * np.asarray(reach)
         self._angle_per_speed = self.ACCELERATION_SLACK * period
         ids = np.arange(m.ngeom)
         self._tool = np.isin(ids, tool_geoms)

@@ -165,7 +165,7 @@ class SimRobot:
             self._sleep = ConstraintSleep(
                 m, d, n, self.control_period, self._tool_geoms,
                 np.array([m.geom(name).id for name, _ in self.model.fixtures], dtype=int),
-                self.position_limits)
+                self.position_limits, self.model.joint_reach)
         self._v = _Views(d, n, self._tool, self._tool_root, self._ft_site, self._tip_site)
         self._q_cmd = d.qpos[:n].copy()
         self._zeros = np.zeros(n)
