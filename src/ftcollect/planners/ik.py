@@ -72,13 +72,7 @@ class ArmIK:
                   seed: np.ndarray | None = None) -> list[IKSolution]:
         """Solutions within the joint limits, each joint at the 2*pi equivalent nearest the
         seed (default: nearest zero)."""
-        ref = np.zeros(self.model.nq) if seed is None else np.asarray(seed, dtype=float)
-        out = []
-        for s in self.all_solutions(rotation, position):
-            q = self._nearest_equivalent(s.q, ref)
-            if q is not None:
-                out.append(IKSolution(q=q, branch=s.branch))
-        return out
+        return self._within_limits(self.all_solutions(rotation, position), seed)
 
     def solve(self, rotation: np.ndarray, position: np.ndarray, *, branch: Branch | None = None,
               seed: np.ndarray | None = None, refine: bool = True) -> IKSolution:
@@ -88,17 +82,18 @@ class ArmIK:
         if not raw:
             raise IKError(f"pose at {np.round(position, 4).tolist()} m is out of the arm's reach "
                           "(no IK solution on any branch)")
-        candidates = self.solutions(rotation, position, seed)
         if branch is not None:
-            on_branch = [s for s in candidates if s.branch == branch]
-            if not on_branch:
-                have = ", ".join(sorted({str(s.branch) for s in candidates})) or "none"
+            on_branch = [s for s in raw if s.branch == branch]
+            candidates = self._within_limits(on_branch, seed)
+            if not candidates:
+                have = ", ".join(sorted({str(s.branch) for s in self._within_limits(raw, seed)})) or "none"
                 raise IKError(f"pose at {np.round(position, 4).tolist()} m has no solution within "
                               f"the joint limits on branch {branch}; branches within limits: {have}")
-            candidates = on_branch
-        if not candidates:
-            raise IKError(f"pose at {np.round(position, 4).tolist()} m is reachable only beyond the "
-                          "joint limits")
+        else:
+            candidates = self._within_limits(raw, seed)
+            if not candidates:
+                raise IKError(f"pose at {np.round(position, 4).tolist()} m is reachable only beyond "
+                              "the joint limits")
         ref = np.zeros(self.model.nq) if seed is None else np.asarray(seed, dtype=float)
         best = min(candidates, key=lambda s: float(np.abs(s.q - ref).sum()))
         if refine:
@@ -106,18 +101,19 @@ class ArmIK:
             best = IKSolution(q=q, branch=best.branch)
         return best
 
-    def _nearest_equivalent(self, q: np.ndarray, ref: np.ndarray) -> np.ndarray | None:
-        # per joint, q + 2*pi*k nearest ref within [lo, hi]
+    def _within_limits(self, raw: list[IKSolution], seed: np.ndarray | None) -> list[IKSolution]:
+        """Per joint, the 2*pi equivalent nearest the seed that lies within the limits;
+        solutions with a joint that has none are dropped."""
+        if not raw:
+            return []
+        ref = np.zeros(self.model.nq) if seed is None else np.asarray(seed, dtype=float)
         two_pi = 2 * math.pi
-        k = np.round((ref - q) / two_pi)
-        cand = q + two_pi * k
+        q = np.array([s.q for s in raw])
+        cand = q + two_pi * np.round((ref - q) / two_pi)
         for _ in range(2):
-            below = cand < self._lo
-            above = cand > self._hi
-            cand = np.where(below, cand + two_pi, np.where(above, cand - two_pi, cand))
-        if np.any(cand < self._lo) or np.any(cand > self._hi):
-            return None
-        return cand
+            cand = np.where(cand < self._lo, cand + two_pi, np.where(cand > self._hi, cand - two_pi, cand))
+        ok = np.all((cand >= self._lo) & (cand <= self._hi), axis=1)
+        return [IKSolution(q=cand[i], branch=raw[i].branch) for i in np.flatnonzero(ok)]
 
     # -- singularities --------------------------------------------------------------------
     def singularity_margins(self, q: np.ndarray) -> SingularityMargins:

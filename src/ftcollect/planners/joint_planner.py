@@ -65,9 +65,9 @@ class JointPlanner:
         self.range = range_                     # RRTConnect step; 0 = OMPL's default
         self._limits = checker.model.position_limits
         self._extent = float(np.linalg.norm(self._limits[:, 1] - self._limits[:, 0]))
-        reach = checker.model.joint_reach
+        self._reach = checker.model.joint_reach
         # Cauchy-Schwarz: sum_i |dq_i| reach_i <= |dq| |reach|
-        self.max_geom_step = resolution * self._extent * float(np.linalg.norm(reach))
+        self.max_geom_step = resolution * self._extent * float(np.linalg.norm(self._reach))
 
     def plan(self, start: np.ndarray, goal: np.ndarray, seed: int) -> JointPath:
         start = np.asarray(start, dtype=float)
@@ -86,8 +86,24 @@ class JointPlanner:
             gc.collect()
 
     def _segment_valid(self, a: np.ndarray, b: np.ndarray) -> bool:
-        steps = max(1, int(np.ceil(np.linalg.norm(b - a) / (self.resolution * self._extent))))
-        return all(not self.checker.in_collision(a + (b - a) * s) for s in np.linspace(0, 1, steps + 1)[1:])
+        """The straight motion a -> b, by conservative advancement: from a point with
+        distance d to the nearest obstacle, no geom can touch before it has moved
+        d - clearance, i.e. for a fraction (d - clearance) / (sum_i |b_i - a_i| reach_i) of
+        the motion; near obstacles the steps fall back to the planner's resolution."""
+        delta = b - a
+        travel = float(np.abs(delta) @ self._reach)        # m of geom travel over the motion
+        if travel == 0.0:
+            return not self.checker.in_collision(a)
+        min_step = self.resolution * self._extent / max(float(np.linalg.norm(delta)), 1e-12)
+        clearance = self.checker.clearance
+        t = 0.0
+        while True:
+            d = self.checker.distance(a + delta * t)
+            if d < clearance:
+                return False
+            if t >= 1.0:
+                return True
+            t = min(1.0, t + max((d - clearance) / travel, min_step))
 
     def _plan_ompl(self, start: np.ndarray, goal: np.ndarray, seed: int) -> JointPath:
         n = len(start)
