@@ -19,6 +19,9 @@ FORBIDDEN = {
     "planners": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
     "sim": {"planners", "collect", "datasets", "train", "cli", "click", "torch"},
     "robot": {"sim", "click", "torch"},
+    "collect": {"sim", "datasets", "train", "cli", "click", "torch"},
+    "control": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
+    "schemas": {"sim", "collect", "planners", "control", "cli", "click", "torch"},
 }
 
 

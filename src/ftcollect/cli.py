@@ -101,5 +101,90 @@ def scene(config_path: str | None, tool: str | None, out: str, force: bool) -> N
                    f"tip {np.round(t.tip, 4).tolist()} m (sensor frame)")
 
 
+def _parse_duration(text: str) -> float:
+    """'90', '90s', '10m', '2.5h' -> seconds."""
+    units = {"s": 1.0, "m": 60.0, "h": 3600.0}
+    t = text.strip().lower()
+    try:
+        return float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
+    except ValueError as exc:
+        raise click.BadParameter(f"{text!r} is not a duration like 90s, 10m or 2h") from exc
+
+
+@main.command("fsds")
+@click.option("--ik-class", type=int, required=True, help="IK class id (see the class file).")
+@click.option("--duration", default=None, help="Robot time to record, e.g. 10m, 90s, 2h.")
+@click.option("--frames", type=click.IntRange(min=1), default=None, help="Frames to record (instead of --duration).")
+@click.option("--episode", "episode_s", default="60s", show_default=True, help="Length of one episode (one log).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True)
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
+@click.option("--control-rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True, help="Hz")
+@click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default="sphere50", show_default=True)
+@click.option("--classes", "classes_file", type=click.Path(dir_okay=False), default=None,
+              help="IK class file (default: the robot's).")
+@click.option("--no-pushes", is_flag=True, help="Free motion only, nobody touching the tool.")
+def fsds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
+         workers: int, control_rate: float, tool: str, classes_file: str | None, no_pushes: bool) -> None:
+    """Free-space dataset: random poses of an IK class, planned and timed, with random
+    pushes on the tool; one MCAP log per episode (simulated robot)."""
+    import time
+
+    from ftcollect.collect.fsds import FsdsConfig, collect_fsds, episode_specs
+    from ftcollect.robots.scene import ToolName
+    from ftcollect.sim.backend import sim_backend
+
+    if duration is not None and frames is not None:
+        raise click.UsageError("give --duration or --frames, not both")
+    period = 1.0 / control_rate
+    total = frames if frames is not None else int(round(_parse_duration(duration or "60s") / period))
+    config = FsdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
+                        episode_frames=max(1, int(round(_parse_duration(episode_s) / period))),
+                        tool=cast(ToolName, tool), pushes=not no_pushes, classes_file=classes_file)
+    n_episodes = len(episode_specs(config))
+    click.echo(f"fsds: IK class {ik_class}, {total} frames ({total * period:g} s of robot time) in "
+               f"{n_episodes} episode(s), seed {seed}, {workers} worker(s) -> {out_dir}")
+    begin = time.perf_counter()
+    with click.progressbar(length=total, label="frames", show_eta=True) as bar:
+        summary = collect_fsds(config, out_dir, sim_backend, workers=workers,
+                               progress=lambda r: bar.update(r.frames))
+    wall = time.perf_counter() - begin
+    stops = [e for e in summary.episodes if e.stop_reason]
+    click.echo(f"episodes {len(summary.episodes)}, frames {summary.frames}, "
+               f"segments {sum(e.segments for e in summary.episodes)}, plan failures "
+               f"{sum(e.plan_failures for e in summary.episodes)}; {summary.frames * period:.1f} s of robot "
+               f"time in {wall:.1f} s = {summary.frames * period / wall:.0f}x real time")
+    for e in stops:
+        click.echo(f"  episode {e.index} stopped: {e.stop_reason}")
+    for e in summary.episodes:
+        click.echo(f"  wrote {e.path} ({e.frames} frames)")
+
+
+@main.command("info")
+@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+def info(files: tuple[str, ...]) -> None:
+    """Summarise MCAP logs: topics, message counts, duration, ftcollect metadata."""
+    from ftcollect.collect.inspect import summarize
+
+    for path in files:
+        click.echo(summarize(path))
+
+
+@main.command("recover")
+@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "output", type=click.Path(dir_okay=False), default=None,
+              help="Where to write the salvaged log (default: the name without .active).")
+def recover_cmd(file: str, output: str | None) -> None:
+    """Salvage a truncated log (every complete chunk) into a valid MCAP."""
+    from ftcollect.collect.recorder import recover
+
+    r = recover(file, output)
+    if r.complete:
+        click.echo(f"{r.source} was complete: copied {r.messages} messages to {r.output}")
+    else:
+        click.echo(f"salvaged {r.messages} messages into {r.output}; lost the last {r.bytes_lost} bytes "
+                   f"of {r.source} (the chunk that was still being written)")
+
+
 if __name__ == "__main__":
     main()

@@ -72,3 +72,24 @@ class Robot(Protocol):
     def __enter__(self) -> Robot: ...
 
     def __exit__(self, *exc: object) -> None: ...
+
+
+@runtime_checkable
+class GroundTruth(Protocol):
+    """A robot that also knows the true external wrench (a simulator). Recipes log it when
+    the robot has it; nothing downstream may require it."""
+
+    def truth(self) -> object:
+        """An object with `external_wrench`: (6,) [N, Nm] in the F/T frame."""
+
+
+@runtime_checkable
+class Operator(Protocol):
+    """The person at the robot, as recipes ask for them: in the simulator, simulated hands;
+    on a real robot, prompts to the human."""
+
+    def push_randomly(self, seed: int) -> None:
+        """Start pushing on the tool at random (random directions, magnitudes, gaps)."""
+
+    def hands_off(self) -> None:
+        """Stop touching the robot."""

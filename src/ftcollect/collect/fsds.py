@@ -1,0 +1,231 @@
+"""fsds: the free-space recipe. Random tool poses of one IK class, joined by planned, timed,
+collision-free low-speed motions, while the operator pushes on the tool at random.
+
+Runs on any Robot + Operator pair built by a backend (the simulator's is
+`ftcollect.sim.backend.sim_backend`); it never asks which one it drives. Each episode is
+one MCAP log. Episodes are independent and seeded from (run seed, episode index), so they
+run the same in one process or in several (`workers`).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftcollect.collect.recorder import Frame, LogError, LogWriter
+from ftcollect.control.safety import SafetyLimits, SafetyMonitor
+from ftcollect.errors import FtcollectError
+from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
+                                PlanningError, PoseSampler, get_class, load_ik_classes,
+                                time_parametrize)
+from ftcollect.robot import GroundTruth
+from ftcollect.robots.model import RobotModel
+from ftcollect.robots.scene import ToolName
+
+
+@dataclass(frozen=True)
+class FsdsConfig:
+    ik_class: int = 1
+    frames: int = 6000                 # recorded frames in all, over all episodes
+    episode_frames: int = 6000         # frames per episode (one log each), 60 s at 100 Hz
+    seed: int = 0
+    control_period: float = 0.010      # s
+    tool: ToolName = "sphere50"
+    speed_fraction: float = 0.1        # of the robot's velocity/acceleration limits
+    pushes: bool = True
+    classes_file: str | None = None
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    index: int
+    seed: int
+    frames: int
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    index: int
+    path: Path
+    frames: int
+    segments: int
+    plan_failures: int
+    stop_reason: str | None
+    wall_s: float
+
+
+Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
+
+
+def episode_specs(config: FsdsConfig) -> list[EpisodeSpec]:
+    """The episodes of a run: each seeded from (run seed, index) only."""
+    if config.frames < 1 or config.episode_frames < 1:
+        raise FtcollectError("frames and episode frames must be at least 1")
+    specs, left, k = [], config.frames, 0
+    while left > 0:
+        seed = int(np.random.SeedSequence([config.seed, k]).generate_state(1)[0])
+        specs.append(EpisodeSpec(index=k, seed=seed, frames=min(left, config.episode_frames)))
+        left -= config.episode_frames
+        k += 1
+    return specs
+
+
+def episode_path(out_dir: Path, config: FsdsConfig, spec: EpisodeSpec) -> Path:
+    return out_dir / f"fsds_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
+
+
+def check_run(config: FsdsConfig, out_dir: Path) -> None:
+    """Everything that can be known wrong before the robot moves: the class, its region,
+    the output directory, existing files."""
+    classes = load_ik_classes(config.classes_file)
+    c = get_class(classes, config.ik_class)
+    probe = out_dir / ".ftcollect_write_test"
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise LogError(f"cannot write to {out_dir}: {exc.strerror}; choose a writable --out") from exc
+    # the region must have reachable poses: one draw of the first episode's sampler says so
+    model = RobotModel.load(c.scene(config.tool))
+    PoseSampler(c, classes, model, seed=episode_specs(config)[0].seed).sample()
+    for spec in episode_specs(config):
+        p = episode_path(out_dir, config, spec)
+        if p.exists() or p.with_name(p.name + ".active").exists():
+            raise LogError(f"{p} exists; logs are never overwritten: choose another --out or --seed")
+
+
+def _metadata(config: FsdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
+    tool = model.tool
+    return {
+        "recipe": "fsds", "config": asdict(config), "ik_class": config.ik_class,
+        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
+        "robot": model.params.name, "model_hash": model.model_hash,
+        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
+        "ft_frame": "ft_frame", "control_period": config.control_period,
+    }
+
+
+def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
+    """One episode: approach the first pose (not recorded), then record spec.frames frames."""
+    begin = time.perf_counter()
+    classes = load_ik_classes(config.classes_file)
+    c = get_class(classes, config.ik_class)
+    model, robot, operator = backend(c.scene(config.tool), spec.seed, config.control_period)
+    checker = CollisionChecker(model)
+    sampler = PoseSampler(c, classes, model, seed=spec.seed, checker=checker)
+    planner = JointPlanner(checker)
+    limits = JointLimits.low_speed(model.params, config.speed_fraction)
+    ik = ArmIK(model)
+    monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, config.control_period,
+                            config.safety, tip_position=lambda q: ik.forward(q)[1],
+                            box=(c.box_min, c.box_max))
+    has_truth = isinstance(robot, GroundTruth)
+    path = episode_path(out_dir, config, spec)
+    frames = segments = failures = 0
+    stop: str | None = None
+    rng = np.random.default_rng(spec.seed)
+    with robot, LogWriter(path, _metadata(config, spec, model), model.joint_names, with_truth=has_truth) as log:
+        q = robot.read_state().position
+
+        def motions() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+            nonlocal q, segments, failures
+            while True:
+                goal = sampler.sample().q
+                try:
+                    plan = planner.plan(q, goal, seed=int(rng.integers(2 ** 31)))
+                except PlanningError:
+                    failures += 1
+                    continue                  # the sampler moves on
+                traj = time_parametrize(plan.waypoints, limits, config.control_period)
+                segments += 1
+                q = goal
+                yield traj.q, traj.qd
+
+        try:
+            moves = motions()
+            approach_q, approach_qd = next(moves)            # to the class region, unrecorded
+            for qk, qdk in zip(approach_q, approach_qd):
+                robot.send_setpoint(qk, qdk)
+                robot.step()
+            t0 = robot.read_state().stamp
+            log.event(_ns(t0), "fsds_start", ik_class=config.ik_class, episode=spec.index)
+            if config.pushes:
+                operator.push_randomly(spec.seed)
+            while frames < spec.frames and stop is None:
+                seg_q, seg_qd = next(moves)
+                for qk, qdk in zip(seg_q, seg_qd):
+                    robot.send_setpoint(qk, qdk)
+                    robot.step()
+                    s = robot.read_state()
+                    stop = monitor.check(s)
+                    if stop is not None:
+                        log.event(_ns(s.stamp), "safety_stop", reason=stop)
+                        break
+                    log.write(Frame(_ns(s.stamp), s.position, s.current, s.wrench, qk, qdk,
+                                    robot.truth().external_wrench if has_truth else None))
+                    frames += 1
+                    if frames == spec.frames:
+                        break
+        except IKError as exc:
+            stop = str(exc)
+        finally:
+            operator.hands_off()
+            log.event(_ns(robot.read_state().stamp), "fsds_end", frames=frames, segments=segments,
+                      plan_failures=failures, stop=stop)
+    return EpisodeResult(index=spec.index, path=path, frames=frames, segments=segments,
+                         plan_failures=failures, stop_reason=stop, wall_s=time.perf_counter() - begin)
+
+
+def _ns(stamp: float) -> int:
+    return int(round(stamp * 1e9))
+
+
+def _run_one(args: tuple[FsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
+    return run_episode(*args)
+
+
+@dataclass(frozen=True)
+class FsdsSummary:
+    episodes: list[EpisodeResult]
+    wall_s: float
+    control_period: float
+
+    @property
+    def frames(self) -> int:
+        return sum(e.frames for e in self.episodes)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.frames * self.control_period / self.wall_s if self.wall_s > 0 else 0.0
+
+
+def collect_fsds(config: FsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
+                 progress: Callable[[EpisodeResult], None] | None = None) -> FsdsSummary:
+    """Run all episodes (in `workers` processes) and return what they wrote."""
+    out = Path(out_dir)
+    check_run(config, out)
+    specs = episode_specs(config)
+    jobs = [(config, spec, out, backend) for spec in specs]
+    begin = time.perf_counter()
+    results: list[EpisodeResult] = []
+    if workers <= 1:
+        for job in jobs:
+            results.append(_run_one(job))
+            if progress:
+                progress(results[-1])
+    else:
+        with mp.get_context("spawn").Pool(workers) as pool:
+            for r in pool.imap(_run_one, jobs):
+                results.append(r)
+                if progress:
+                    progress(r)
+    return FsdsSummary(episodes=results, wall_s=time.perf_counter() - begin,
+                       control_period=config.control_period)

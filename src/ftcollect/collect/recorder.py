@@ -1,0 +1,212 @@
+"""MCAP logs: one file per episode, ROS 2 types in CDR, crash-safe.
+
+A log is written as NAME.mcap.active and renamed to NAME.mcap on a clean close, so that
+other tools never pick up a half file. Chunks are small (CHUNK_SIZE, ~4 s of frames at
+100 Hz), so a crash loses at most the chunk in memory; `recover()` salvages every complete
+chunk of an .active file into a valid MCAP and says how much was lost. The log holds no
+wall-clock time: message times are the robot clock, so the same seed gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from ftcollect import __version__
+from ftcollect.errors import FtcollectError
+from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
+
+CHUNK_SIZE = 256 * 1024   # bytes uncompressed: ~400 frames = ~4 s at 100 Hz
+ACTIVE_SUFFIX = ".active"
+
+
+class LogError(FtcollectError):
+    """A log cannot be written, read or recovered."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """What one control period puts in the log (arrays (n,) / (6,); wrenches N, Nm)."""
+
+    stamp_ns: int
+    position: np.ndarray
+    current: np.ndarray
+    wrench: np.ndarray | None
+    command: np.ndarray
+    command_velocity: np.ndarray
+    true_wrench: np.ndarray | None
+
+
+class LogWriter:
+    """Write one episode. Use as a context manager; refuses to overwrite a file."""
+
+    def __init__(self, path: str | os.PathLike, metadata: dict[str, Any], joint_names: tuple[str, ...],
+                 ft_frame: str = "ft_frame", *, with_truth: bool, chunk_size: int = CHUNK_SIZE) -> None:
+        self.path = Path(path)
+        self.active = self.path.with_name(self.path.name + ACTIVE_SUFFIX)
+        self.metadata = metadata
+        self.joint_names = joint_names
+        self.ft_frame = ft_frame
+        self.with_truth = with_truth
+        self.chunk_size = chunk_size
+        self.frames = 0
+        self._file: Any = None
+        self._writer: Writer | None = None
+
+    # -- lifecycle ------------------------------------------------------------------------
+    def __enter__(self) -> LogWriter:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        for p in (self.path, self.active):
+            if p.exists():
+                raise LogError(f"{p} exists; logs are never overwritten: choose another --out or "
+                               "remove it")
+        try:
+            self._file = open(self.active, "xb")
+        except OSError as exc:
+            raise LogError(f"cannot write {self.active}: {exc.strerror}; choose a writable --out") from exc
+        w = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library=f"ftcollect/{__version__}")
+        store = typestore()
+        self._channels: dict[str, int] = {}
+        for topic in TOPICS.values():
+            if topic.name == "/sim/external_wrench" and not self.with_truth:
+                continue
+            text, _ = store.generate_msgdef(topic.msgtype, ros_version=2)
+            schema = w.register_schema(name=topic.msgtype, encoding="ros2msg", data=text.encode())
+            self._channels[topic.name] = w.register_channel(topic=topic.name, message_encoding="cdr",
+                                                            schema_id=schema)
+        w.add_metadata(METADATA_NAME, {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+                                       for k, v in {"log_schema_version": LOG_SCHEMA_VERSION,
+                                                    "software_version": __version__,
+                                                    **self.metadata}.items()})
+        self._writer = w
+        self._layouts = _layouts(self.joint_names, self.ft_frame)
+        self._seq: dict[str, int] = {name: 0 for name in self._channels}
+
+    def close(self) -> None:
+        """Finish the file and rename it into place (also after Ctrl-C: the file is whole)."""
+        if self._writer is None:
+            return
+        self._writer.finish()
+        self._file.close()
+        self._writer = None
+        os.replace(self.active, self.path)
+
+    # -- writing ---------------------------------------------------------------------------
+    def _add(self, topic: str, stamp_ns: int, data: bytes) -> None:
+        assert self._writer is not None
+        seq = self._seq[topic]
+        self._writer.add_message(self._channels[topic], log_time=stamp_ns, data=data,
+                                 publish_time=stamp_ns, sequence=seq)
+        self._seq[topic] = seq + 1
+
+    def write(self, f: Frame) -> None:
+        L = self._layouts
+        t = f.stamp_ns
+        self._add("/joint_states", t, L["joint_states"].pack(t, f.position, f.current))
+        if f.wrench is not None:
+            self._add("/ft_sensor/wrench", t, L["wrench"].pack(t, f.wrench[:3], f.wrench[3:]))
+        self._add("/joint_command", t, L["command"].pack(t, f.command, f.command_velocity))
+        if self.with_truth and f.true_wrench is not None:
+            self._add("/sim/external_wrench", t, L["wrench"].pack(t, f.true_wrench[:3], f.true_wrench[3:]))
+        self.frames += 1
+
+    def event(self, stamp_ns: int, name: str, **fields: Any) -> None:
+        """A phase change on /events, as JSON {"event": name, ...}."""
+        store = typestore()
+        msg = store.types["std_msgs/msg/String"](data=json.dumps({"event": name, **fields}, sort_keys=True))
+        self._add("/events", stamp_ns, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
+
+
+def _layouts(joint_names: tuple[str, ...], ft_frame: str) -> dict[str, FixedLayout]:
+    store = typestore()
+    T = store.types
+    n = len(joint_names)
+    stamp = T["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
+    header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+    js = T["sensor_msgs/msg/JointState"](header=header, name=list(joint_names), position=np.zeros(n),
+                                         velocity=np.zeros(0), effort=np.zeros(n))
+    v3 = T["geometry_msgs/msg/Vector3"]
+    ws = T["geometry_msgs/msg/WrenchStamped"](
+        header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=ft_frame),
+        wrench=T["geometry_msgs/msg/Wrench"](force=v3(x=0.0, y=0.0, z=0.0), torque=v3(x=0.0, y=0.0, z=0.0)))
+    cmd = T["ftcollect_msgs/msg/JointCommand"](stamp=stamp, position=np.zeros(6), velocity=np.zeros(6))
+    return {
+        "joint_states": FixedLayout("sensor_msgs/msg/JointState", js, ("position", "effort"), "header.stamp"),
+        "wrench": FixedLayout("geometry_msgs/msg/WrenchStamped", ws, ("wrench.force", "wrench.torque"),
+                              "header.stamp"),
+        "command": FixedLayout("ftcollect_msgs/msg/JointCommand", cmd, ("position", "velocity"), "stamp"),
+    }
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    source: Path
+    output: Path
+    messages: int
+    bytes_read: int
+    bytes_lost: int
+    complete: bool     # the source had its footer: nothing was lost
+
+
+def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) -> RecoveryReport:
+    """Salvage every complete chunk of a (truncated) MCAP into a valid file.
+
+    output defaults to the name without `.active` (NAME.mcap), or NAME.recovered.mcap when
+    that exists. Schemas, channels, metadata and messages are copied in file order.
+    """
+    src = Path(path)
+    if not src.is_file():
+        raise LogError(f"{src} does not exist")
+    if output is None:
+        base = src.with_name(src.name[: -len(ACTIVE_SUFFIX)]) if src.name.endswith(ACTIVE_SUFFIX) else src
+        output = base if base != src and not base.exists() else base.with_suffix(".recovered.mcap")
+    out = Path(output)
+    if out.exists():
+        raise LogError(f"{out} exists; pass another output path")
+    size = src.stat().st_size
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    messages = 0
+    complete = False
+    last_good = 0
+    with open(src, "rb") as f, open(out, "xb") as g:
+        w = Writer(g, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library=f"ftcollect/{__version__} recover")
+        reader = StreamReader(f, skip_magic=False)
+        try:
+            for record in reader.records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = w.register_schema(record.name, record.encoding, record.data)
+                elif isinstance(record, Channel):
+                    channels[record.id] = w.register_channel(record.topic, record.message_encoding,
+                                                             schemas[record.schema_id], record.metadata)
+                elif isinstance(record, Message):
+                    w.add_message(channels[record.channel_id], record.log_time, record.data,
+                                  record.publish_time, record.sequence)
+                    messages += 1
+                    last_good = f.tell()
+                elif isinstance(record, Metadata):
+                    w.add_metadata(record.name, dict(record.metadata))
+            complete = True
+        except (McapError, struct.error, EOFError):
+            pass            # the cut: everything before it is copied; zstd/lz4 errors included
+        w.finish()
+    return RecoveryReport(source=src, output=out, messages=messages, bytes_read=last_good if not complete else size,
+                          bytes_lost=0 if complete else size - last_good, complete=complete)

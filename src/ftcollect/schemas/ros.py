@@ -1,0 +1,117 @@
+"""ROS 2 types (CDR) of the log topics, and fixed-layout packing of their payloads.
+
+Every payload of a topic has one byte layout when its arrays have fixed lengths and its
+strings fixed contents (joint names, frame ids). `FixedLayout` serializes one reference
+message with rosbags, finds where the stamp and each float64 array sit, and then writes
+new values into a copy of those bytes: identical to rosbags' output (tested), ~10x faster.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+from functools import lru_cache
+from importlib import resources
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys.store import Typestore
+
+LOG_SCHEMA_VERSION = "1.0.0"
+METADATA_NAME = "ftcollect"
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    msgtype: str
+    description: str
+
+
+TOPICS: dict[str, Topic] = {t.name: t for t in (
+    Topic("/joint_states", "sensor_msgs/msg/JointState", "measured position [rad]; effort = motor current [A]"),
+    Topic("/ft_sensor/wrench", "geometry_msgs/msg/WrenchStamped", "raw F/T reading, sensor frame"),
+    Topic("/joint_command", "ftcollect_msgs/msg/JointCommand", "position setpoints sent to the robot"),
+    Topic("/reference/wrench", "geometry_msgs/msg/WrenchStamped", "the recipe's reference wrench"),
+    Topic("/sim/external_wrench", "geometry_msgs/msg/WrenchStamped", "ground truth (simulator only)"),
+    Topic("/events", "std_msgs/msg/String", "phase changes as JSON"),
+)}
+
+
+@lru_cache(maxsize=1)
+def typestore() -> Typestore:
+    """ROS 2 Humble types plus ftcollect's own messages."""
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    msg_dir = resources.files("ftcollect.schemas").joinpath("msg")
+    for entry in sorted(msg_dir.iterdir(), key=lambda p: p.name):
+        if entry.name.endswith(".msg"):
+            name = f"ftcollect_msgs/msg/{entry.name[:-4]}"
+            store.register(get_types_from_msg(entry.read_text(), name))
+    return store
+
+
+def _stamp(store: Typestore, sec: int = 0, nanosec: int = 0):
+    return store.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
+
+
+class FixedLayout:
+    """Pack messages of one type whose only varying parts are the stamp and float arrays.
+
+    `fields` name the float64 array fields (dotted for nested ones), in the order pack()
+    takes them; `reference` is a message with the fixed parts (names, frame id) set.
+    """
+
+    def __init__(self, msgtype: str, reference, fields: tuple[str, ...], stamp_field: str) -> None:
+        store = typestore()
+        self.msgtype = msgtype
+        self._template = bytearray(store.serialize_cdr(reference, msgtype))
+        self._stamp_offset = self._locate_stamp(store, reference, stamp_field)
+        self._arrays = [self._locate_array(store, reference, f) for f in fields]
+
+    def _locate_stamp(self, store: Typestore, reference, field: str) -> int:
+        probe = _with(reference, field, _stamp(store, 0x5A5A5A5A, 0x3C3C3C3C))
+        data = bytes(store.serialize_cdr(probe, self.msgtype))
+        offset = data.find(struct.pack("<iI", 0x5A5A5A5A, 0x3C3C3C3C))
+        if offset < 0:
+            raise ValueError(f"cannot locate {field} in {self.msgtype}")
+        return offset
+
+    def _locate_array(self, store: Typestore, reference, field: str) -> tuple[int, int]:
+        old = _get(reference, field)
+        value = np.array([old.x, old.y, old.z]) if hasattr(old, "x") else np.asarray(old, dtype=float)
+        marker = np.arange(1, value.size + 1) * 1.2345678912345e-7 + 0.987654321
+        probe = _with(reference, field, _like(_get(reference, field), marker))
+        data = bytes(store.serialize_cdr(probe, self.msgtype))
+        offset = data.find(marker.astype("<f8").tobytes())
+        if offset < 0:
+            raise ValueError(f"cannot locate {field} in {self.msgtype}")
+        return offset, value.size
+
+    def pack(self, stamp_ns: int, *arrays: np.ndarray) -> bytes:
+        buf = bytearray(self._template)
+        struct.pack_into("<iI", buf, self._stamp_offset, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+        for (offset, size), values in zip(self._arrays, arrays):
+            buf[offset: offset + 8 * size] = np.asarray(values, dtype="<f8").tobytes()
+        return bytes(buf)
+
+
+def _get(msg, dotted: str):
+    for part in dotted.split("."):
+        msg = getattr(msg, part)
+    return msg
+
+
+def _like(old, values: np.ndarray):
+    # wrench fields are Vector3 messages: rebuild them from 3 values
+    if hasattr(old, "x"):
+        return type(old)(x=float(values[0]), y=float(values[1]), z=float(values[2]))
+    return values
+
+
+def _with(msg, dotted: str, value):
+    import dataclasses
+
+    head, _, rest = dotted.partition(".")
+    if not rest:
+        return dataclasses.replace(msg, **{head: value})
+    return dataclasses.replace(msg, **{head: _with(getattr(msg, head), rest, value)})

@@ -1,0 +1,179 @@
+"""The fsds recipe through the CLI and the library: logs that tools read, exactly, safely."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+
+from ftcollect.cli import main
+from ftcollect.collect.fsds import EpisodeSpec, FsdsConfig, collect_fsds, run_episode
+from ftcollect.collect.recorder import Frame, LogWriter, recover
+from ftcollect.errors import FtcollectError
+from ftcollect.planners import IKClassError
+from ftcollect.schemas import TOPICS, typestore
+from ftcollect.sim.backend import sim_backend
+
+TOPICS_WRITTEN = {"/joint_states", "/ft_sensor/wrench", "/joint_command", "/sim/external_wrench", "/events"}
+
+
+def _cli(*args: str) -> str:
+    result = CliRunner().invoke(main, list(args))
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+def test_cli_run_writes_logs_that_mcap_and_rosbags_read(tmp_path):
+    out = _cli("fsds", "--ik-class", "1", "--frames", "700", "--episode", "5s", "--out", str(tmp_path), "--seed", "3")
+    assert "episodes 2, frames 700" in out
+    logs = sorted(tmp_path.glob("*.mcap"))
+    assert [p.name for p in logs] == ["fsds_ik1_s3_e0000.mcap", "fsds_ik1_s3_e0001.mcap"]
+    assert not list(tmp_path.glob("*.active"))
+    for log, frames in zip(logs, (500, 200)):
+        with open(log, "rb") as f:
+            reader = make_reader(f)
+            stats = reader.get_summary().statistics
+            counts = {c.topic: stats.channel_message_counts.get(cid, 0)
+                      for cid, c in reader.get_summary().channels.items()}
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}["ftcollect"]
+        assert {t for t, n in counts.items() if n} == TOPICS_WRITTEN
+        for topic in TOPICS_WRITTEN - {"/events"}:
+            assert counts[topic] == frames
+        assert meta["recipe"] == "fsds" and meta["ik_class"] == "1" and meta["log_schema_version"]
+        with AnyReader([log], default_typestore=typestore()) as r:
+            conns = [c for c in r.connections if c.topic == "/joint_states"]
+            stamps = [t for _, t, _ in r.messages(connections=conns)]
+            first = next(r.messages(connections=conns))
+            msg = r.deserialize(first[2], first[0].msgtype)
+        assert len(stamps) == frames
+        np.testing.assert_array_equal(np.diff(stamps), 10_000_000)   # monotonic, the control period
+        assert list(msg.name) == [f"joint{i}" for i in range(1, 7)] and len(msg.effort) == 6
+    info = _cli("info", *map(str, logs))
+    assert "/joint_states" in info and "100.0 Hz" in info and "IK class 1" in info
+
+
+def test_recorded_values_round_trip_bit_exactly(tmp_path):
+    """What the robot returned is what the log holds, to the bit."""
+    frames = []
+
+    def recording_backend(scene, seed, period):
+        model, robot, operator = sim_backend(scene, seed, period)
+        real_read = robot.read_state
+
+        def read_state():
+            s = real_read()
+            frames.append(s)
+            return s
+        robot.read_state = read_state
+        return model, robot, operator
+
+    config = FsdsConfig(ik_class=2, frames=300, episode_frames=300, seed=1)
+    result = run_episode(config, EpisodeSpec(0, 99, 300), tmp_path, recording_backend)
+    by_stamp = {round(s.stamp * 1e9): s for s in frames}
+    with AnyReader([result.path], default_typestore=typestore()) as r:
+        js = [c for c in r.connections if c.topic == "/joint_states"]
+        ft = [c for c in r.connections if c.topic == "/ft_sensor/wrench"]
+        n = 0
+        for c, t, raw in r.messages(connections=js):
+            m = r.deserialize(raw, c.msgtype)
+            s = by_stamp[t]
+            assert np.array_equal(m.position, s.position) and np.array_equal(m.effort, s.current)
+            n += 1
+        for c, t, raw in r.messages(connections=ft):
+            w = r.deserialize(raw, c.msgtype).wrench
+            got = [w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]
+            assert np.array_equal(got, by_stamp[t].wrench)
+    assert n == 300
+
+
+def test_fixed_layout_packing_equals_rosbags_serialization():
+    from ftcollect.collect.recorder import _layouts
+
+    store = typestore()
+    L = _layouts(tuple(f"joint{i}" for i in range(1, 7)), "ft_frame")
+    rng = np.random.default_rng(0)
+    q, i = rng.normal(size=6), rng.normal(size=6)
+    T = store.types
+    ref = T["sensor_msgs/msg/JointState"](
+        header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=12, nanosec=345), frame_id=""),
+        name=[f"joint{k}" for k in range(1, 7)], position=q, velocity=np.zeros(0), effort=i)
+    assert L["joint_states"].pack(12_000_000_345, q, i) == bytes(store.serialize_cdr(ref, "sensor_msgs/msg/JointState"))
+
+
+def test_sigkill_leaves_earlier_episodes_intact_and_the_active_file_recoverable(tmp_path):
+    code = (f"from ftcollect.cli import main; main(['fsds', '--ik-class', '1', '--duration', '10m', "
+            f"'--episode', '20s', '--out', {str(tmp_path)!r}])")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        done = list(tmp_path.glob("*.mcap"))
+        active = list(tmp_path.glob("*.mcap.active"))
+        if len(done) >= 2 and active and active[0].stat().st_size > 400_000:
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = sorted(tmp_path.glob("*.mcap"))
+    active = list(tmp_path.glob("*.mcap.active"))
+    assert len(done) >= 2 and len(active) == 1
+    for log in done:                                             # the finished ones are whole
+        with open(log, "rb") as f:
+            stats = make_reader(f).get_summary().statistics
+        assert stats.channel_message_counts and min(stats.channel_message_counts.values()) > 0
+    out = _cli("recover", str(active[0]))
+    assert "salvaged" in out
+    recovered = active[0].with_name(active[0].name[: -len(".active")])
+    with AnyReader([recovered], default_typestore=typestore()) as r:
+        js = [c for c in r.connections if c.topic == "/joint_states"]
+        stamps = [t for _, t, _ in r.messages(connections=js)]
+    assert len(stamps) > 500                                     # several complete chunks
+    np.testing.assert_array_equal(np.diff(stamps), 10_000_000)
+
+
+def test_same_seed_same_bytes_and_workers_give_the_same_episodes(tmp_path):
+    config = FsdsConfig(ik_class=3, frames=600, episode_frames=300, seed=5)
+    a = collect_fsds(config, tmp_path / "a", sim_backend, workers=1)
+    b = collect_fsds(config, tmp_path / "b", sim_backend, workers=1)
+    c = collect_fsds(config, tmp_path / "c", sim_backend, workers=2)
+    for x, y, z in zip(a.episodes, b.episodes, c.episodes):
+        assert x.path.read_bytes() == y.path.read_bytes() == z.path.read_bytes()
+    other = collect_fsds(FsdsConfig(ik_class=3, frames=300, episode_frames=300, seed=6), tmp_path / "d", sim_backend)
+    assert other.episodes[0].path.read_bytes() != a.episodes[0].path.read_bytes()
+
+
+def test_bad_runs_fail_before_the_robot_moves(tmp_path):
+    with pytest.raises(IKClassError, match="unknown IK class 9"):
+        collect_fsds(FsdsConfig(ik_class=9, frames=10), tmp_path, sim_backend)
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file, not a directory")
+    with pytest.raises(FtcollectError, match="choose a writable --out|exists"):
+        collect_fsds(FsdsConfig(frames=10), blocked / "logs", sim_backend)
+    result = CliRunner().invoke(main, ["fsds", "--ik-class", "7", "--frames", "10", "--out", str(tmp_path)])
+    assert result.exit_code != 0 and "unknown IK class 7" in result.output
+    far = tmp_path / "far.toml"
+    far.write_text('[[class]]\nid = 1\nname = "far"\nbranch = "front-up-noflip"\n'
+                   'nominal = [0, 0.5, 1.5, 0, 1, 0]\nbox_min = [1.2, 0, 0.2]\nbox_max = [1.3, 0.1, 0.3]\n'
+                   'roll_deg = [180, 180]\npitch_deg = [0, 0]\nyaw_deg = [0, 0]\n')
+    result = CliRunner().invoke(main, ["fsds", "--ik-class", "1", "--frames", "10", "--classes", str(far),
+                                       "--out", str(tmp_path / "far")])
+    assert result.exit_code != 0 and "no reachable" in result.output
+    assert not list((tmp_path / "far").glob("*.mcap"))
+
+
+def test_writer_refuses_to_overwrite(tmp_path):
+    path = tmp_path / "x.mcap"
+    with LogWriter(path, {}, ("a",), with_truth=False) as w:
+        w.write(Frame(0, np.zeros(1), np.zeros(1), None, np.zeros(6), np.zeros(6), None))
+    with pytest.raises(FtcollectError, match="never overwritten"):
+        LogWriter(path, {}, ("a",), with_truth=False).open()
+    r = recover(path, tmp_path / "copy.mcap")
+    assert r.complete and r.messages == 2                     # joint states + command
