@@ -79,8 +79,8 @@ class GroundTruth(Protocol):
     """A robot that also knows the true external wrench (a simulator). Recipes log it when
     the robot has it; nothing downstream may require it."""
 
-    def truth(self) -> object:
-        """An object with `external_wrench`: (6,) [N, Nm] in the F/T frame."""
+    def true_external_wrench(self) -> np.ndarray:
+        """(6,) [N, Nm] on the tool at the last sample, in the F/T frame about its origin."""
 
 
 @runtime_checkable

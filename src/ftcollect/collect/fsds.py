@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ftcollect.collect.recorder import Frame, LogError, LogWriter
+from ftcollect.collect.recorder import LogError, LogWriter
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
 from ftcollect.errors import FtcollectError
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
@@ -169,8 +169,8 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                     if stop is not None:
                         log.event(_ns(s.stamp), "safety_stop", reason=stop)
                         break
-                    log.write(Frame(_ns(s.stamp), s.position, s.current, s.wrench, qk, qdk,
-                                    robot.truth().external_wrench if has_truth else None))
+                    log.write_values(_ns(s.stamp), s.position, s.current, s.wrench, qk, qdk,
+                                     robot.true_external_wrench() if has_truth else None)
                     frames += 1
                     if frames == spec.frames:
                         break

@@ -20,9 +20,9 @@ import numpy as np
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
 from ftcollect import __version__
+from ftcollect.collect.mcap_writer import McapWriter
 from ftcollect.errors import FtcollectError
 from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
 
@@ -61,7 +61,7 @@ class LogWriter:
         self.chunk_size = chunk_size
         self.frames = 0
         self._file: Any = None
-        self._writer: Writer | None = None
+        self._writer: McapWriter | None = None
 
     # -- lifecycle ------------------------------------------------------------------------
     def __enter__(self) -> LogWriter:
@@ -80,8 +80,7 @@ class LogWriter:
             self._file = open(self.active, "xb")
         except OSError as exc:
             raise LogError(f"cannot write {self.active}: {exc.strerror}; choose a writable --out") from exc
-        w = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
-        w.start(profile="ros2", library=f"ftcollect/{__version__}")
+        w = McapWriter(self._file, chunk_size=self.chunk_size, library=f"ftcollect/{__version__}")
         store = typestore()
         self._channels: dict[str, int] = {}
         for topic in TOPICS.values():
@@ -97,6 +96,11 @@ class LogWriter:
                                                     **self.metadata}.items()})
         self._writer = w
         self._layouts = _layouts(self.joint_names, self.ft_frame)
+        self._packers = (self._layouts["joint_states"].pack, self._layouts["wrench"].pack,
+                         self._layouts["command"].pack)
+        ch = self._channels
+        self._frame_channels = (ch["/joint_states"], ch["/ft_sensor/wrench"], ch["/joint_command"],
+                                ch.get("/sim/external_wrench"))
         self._seq: dict[str, int] = {name: 0 for name in self._channels}
 
     def close(self) -> None:
@@ -117,14 +121,24 @@ class LogWriter:
         self._seq[topic] = seq + 1
 
     def write(self, f: Frame) -> None:
-        L = self._layouts
-        t = f.stamp_ns
-        self._add("/joint_states", t, L["joint_states"].pack(t, f.position, f.current))
-        if f.wrench is not None:
-            self._add("/ft_sensor/wrench", t, L["wrench"].pack(t, f.wrench[:3], f.wrench[3:]))
-        self._add("/joint_command", t, L["command"].pack(t, f.command, f.command_velocity))
-        if self.with_truth and f.true_wrench is not None:
-            self._add("/sim/external_wrench", t, L["wrench"].pack(t, f.true_wrench[:3], f.true_wrench[3:]))
+        self.write_values(f.stamp_ns, f.position, f.current, f.wrench, f.command, f.command_velocity,
+                          f.true_wrench)
+
+    def write_values(self, t: int, position: np.ndarray, current: np.ndarray, wrench: np.ndarray | None,
+                     command: np.ndarray, command_velocity: np.ndarray,
+                     true_wrench: np.ndarray | None) -> None:
+        """write() without building a Frame: the tick loop's path (t in ns)."""
+        js, wr, cmd = self._packers
+        c_js, c_ft, c_cmd, c_true = self._frame_channels
+        msgs = [(c_js, js(t, position, current))]
+        if wrench is not None:
+            msgs.append((c_ft, wr(t, wrench[:3], wrench[3:])))
+        msgs.append((c_cmd, cmd(t, command, command_velocity)))
+        if true_wrench is not None and c_true is not None:
+            msgs.append((c_true, wr(t, true_wrench[:3], true_wrench[3:])))
+        assert self._writer is not None
+        # the frame's messages share its sequence number: the frame index of the episode
+        self._writer.add_frame(t, self.frames, msgs)
         self.frames += 1
 
     def event(self, stamp_ns: int, name: str, **fields: Any) -> None:
@@ -187,8 +201,7 @@ def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) ->
     complete = False
     last_good = 0
     with open(src, "rb") as f, open(out, "xb") as g:
-        w = Writer(g, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
-        w.start(profile="ros2", library=f"ftcollect/{__version__} recover")
+        w = McapWriter(g, chunk_size=CHUNK_SIZE, library=f"ftcollect/{__version__} recover")
         reader = StreamReader(f, skip_magic=False)
         try:
             for record in reader.records:
@@ -196,7 +209,7 @@ def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) ->
                     schemas[record.id] = w.register_schema(record.name, record.encoding, record.data)
                 elif isinstance(record, Channel):
                     channels[record.id] = w.register_channel(record.topic, record.message_encoding,
-                                                             schemas[record.schema_id], record.metadata)
+                                                             schemas[record.schema_id], dict(record.metadata))
                 elif isinstance(record, Message):
                     w.add_message(channels[record.channel_id], record.log_time, record.data,
                                   record.publish_time, record.sequence)

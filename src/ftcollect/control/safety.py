@@ -15,7 +15,7 @@ class SafetyLimits:
     max_torque: float = 15.0          # Nm
     velocity_factor: float = 1.05     # measured joint speed vs the robot's velocity limits
     workspace_margin: float = 0.15    # m the tool tip may leave the class box by
-    workspace_every: int = 5          # check the workspace every k samples (FK is the cost)
+    workspace_every: int = 10         # check the workspace every k samples (FK is the cost)
 
 
 class SafetyMonitor:
@@ -31,13 +31,16 @@ class SafetyMonitor:
         self._box = box
         self._prev: np.ndarray | None = None
         self._count = 0
+        self._vmin = float(self._vmax.min())
+        self._f2 = limits.max_force ** 2
+        self._t2 = limits.max_torque ** 2
 
     def check(self, state: RobotState) -> str | None:
         q = state.position
         if not ((q - self._lo) * (self._hi - q)).min() >= -1e-6:
             j = int(np.argmin(np.minimum(q - self._lo, self._hi - q)))
             return f"joint{j + 1} at {q[j]:.4f} rad is beyond its position limits"
-        if self._prev is not None and np.abs(q - self._prev).max() > self._vmax.min():
+        if self._prev is not None and np.abs(q - self._prev).max() > self._vmin:
             over = np.abs(q - self._prev) > self._vmax
             if over.any():
                 j = int(np.argmax(over))
@@ -45,9 +48,11 @@ class SafetyMonitor:
         self._prev = q
         w = state.wrench
         if w is not None:
-            f, t = float(np.linalg.norm(w[:3])), float(np.linalg.norm(w[3:]))
-            if f > self.limits.max_force or t > self.limits.max_torque:
-                return f"F/T magnitude {f:.1f} N / {t:.2f} Nm over {self.limits.max_force} N / {self.limits.max_torque} Nm"
+            f, t = w[:3], w[3:]
+            if f @ f > self._f2 or t @ t > self._t2:
+                fn, tn = float(np.sqrt(f @ f)), float(np.sqrt(t @ t))
+                return (f"F/T magnitude {fn:.1f} N / {tn:.2f} Nm over {self.limits.max_force} N / "
+                        f"{self.limits.max_torque} Nm")
         self._count += 1
         if self._tip is not None and self._box is not None and self._count % self.limits.workspace_every == 0:
             p = self._tip(q)

@@ -64,9 +64,25 @@ class FixedLayout:
     def __init__(self, msgtype: str, reference, fields: tuple[str, ...], stamp_field: str) -> None:
         store = typestore()
         self.msgtype = msgtype
-        self._template = bytearray(store.serialize_cdr(reference, msgtype))
+        template = bytes(store.serialize_cdr(reference, msgtype))
         self._stamp_offset = self._locate_stamp(store, reference, stamp_field)
         self._arrays = [self._locate_array(store, reference, f) for f in fields]
+        # the fixed bytes between the varying parts, in order: pack() joins them
+        cuts = sorted([(self._stamp_offset, 8)] + [(o, 8 * n) for o, n in self._arrays])
+        pieces, pos = [], 0
+        for offset, length in cuts:
+            pieces.append(template[pos:offset])
+            pos = offset + length
+        pieces.append(template[pos:])
+        self._pieces = pieces
+        self._stamp_first = cuts[0][0] == self._stamp_offset
+        # one struct call per message: fixed pieces as bytes fields between stamp and arrays
+        fmt = f"<{len(pieces[0])}siI"
+        for k, (_, n) in enumerate(self._arrays):
+            fmt += f"{len(pieces[k + 1])}s{n}d"
+        self._struct = struct.Struct(fmt + f"{len(pieces[-1])}s")
+        if not self._stamp_first or [o for o, _ in cuts[1:]] != [o for o, _ in self._arrays]:
+            raise ValueError(f"{msgtype}: expected the stamp first and the arrays in field order")
 
     def _locate_stamp(self, store: Typestore, reference, field: str) -> int:
         probe = _with(reference, field, _stamp(store, 0x5A5A5A5A, 0x3C3C3C3C))
@@ -88,11 +104,14 @@ class FixedLayout:
         return offset, value.size
 
     def pack(self, stamp_ns: int, *arrays: np.ndarray) -> bytes:
-        buf = bytearray(self._template)
-        struct.pack_into("<iI", buf, self._stamp_offset, stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
-        for (offset, size), values in zip(self._arrays, arrays):
-            buf[offset: offset + 8 * size] = np.asarray(values, dtype="<f8").tobytes()
-        return bytes(buf)
+        """The payload with this stamp (ns) and these float64 arrays, in `fields` order."""
+        p = self._pieces
+        args: list = [p[0], stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000]
+        for k, values in enumerate(arrays):
+            args.append(p[k + 1])
+            args.extend(values.tolist())
+        args.append(p[-1])
+        return self._struct.pack(*args)
 
 
 def _get(msg, dotted: str):

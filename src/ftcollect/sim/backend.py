@@ -11,8 +11,15 @@ from ftcollect.sim.operator import SimOperator
 from ftcollect.sim.sim_robot import SimRobot
 
 
+_MODELS: dict[SceneConfig, RobotModel] = {}
+
+
 def sim_backend(scene: SceneConfig, seed: int, control_period: float,
                 start=None) -> tuple[RobotModel, SimRobot, SimOperator]:
-    model = RobotModel.load(scene)
+    """A fresh SimRobot (its own MjModel copy and MjData) on the scene's RobotModel, which is
+    composed and loaded once per process and scene."""
+    model = _MODELS.get(scene)
+    if model is None:
+        model = _MODELS[scene] = RobotModel.load(scene)
     robot = SimRobot(model, control_period=control_period, seed=seed, start=start)
     return model, robot, SimOperator(robot)

@@ -210,9 +210,12 @@ class SimRobot:
             self._check_velocity(slope, "setpoint step")
         if velocity is not None:
             qd = np.asarray(velocity, dtype=float)
-            if qd.shape != self._shape or not np.all(np.isfinite(qd)):
+            if qd.shape != self._shape:
                 raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
-            self._check_velocity(qd, "feed-forward velocity")
+            if not np.abs(qd).max() <= self._min_velocity_limit:     # NaN fails this too
+                if not np.all(np.isfinite(qd)):
+                    raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
+                self._check_velocity(qd, "feed-forward velocity")
         else:
             qd = slope
         self._slope = slope
@@ -259,6 +262,12 @@ class SimRobot:
                         servo_torque=self._v.qfrc_actuator + self._v.feedforward,
                         friction_torque=self._current.friction_torque.copy(),
                         motor_torque=self._current.motor_torque.copy())
+
+    def true_external_wrench(self) -> np.ndarray:
+        """Only the external wrench of truth() (cheaper: what a recorder logs each period)."""
+        if self._data is None:
+            raise RobotStateError("the robot is not connected; call connect() first")
+        return self._external_wrench(self._data)
 
     @property
     def contact_periods(self) -> int:

@@ -1,0 +1,214 @@
+"""A lean MCAP writer for the tick loop: chunked, zstd, indexed, with CRCs.
+
+The `mcap` package's Writer builds a dataclass and several small writes per message
+(~10 us); at four messages per 10 ms frame that alone would cap a simulated collection
+near 70x real time. This writer packs each message record with one struct call into the
+open chunk and does the per-chunk work (compression, CRC, message indexes) once per chunk.
+The file layout is the one the `mcap` Writer produces (header; schemas and channels;
+metadata; chunks, each followed by its message indexes; data end; summary with schemas,
+channels, statistics, metadata and chunk indexes; summary offsets; footer), and tests read
+it back with mcap's reader (CRCs validated) and with rosbags.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections import defaultdict
+from typing import BinaryIO
+
+import zstandard
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
+OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
+
+_MESSAGE = struct.Struct("<BQHIQQ")      # opcode, length, channel, sequence, log time, publish time
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+
+
+def _str(s: str) -> bytes:
+    b = s.encode()
+    return struct.pack("<I", len(b)) + b
+
+
+def _map(m: dict[str, str]) -> bytes:
+    body = b"".join(_str(k) + _str(v) for k, v in sorted(m.items()))
+    return struct.pack("<I", len(body)) + body
+
+
+def _record(opcode: int, content: bytes) -> bytes:
+    return struct.pack("<BQ", opcode, len(content)) + content
+
+
+class McapWriter:
+    """Write an MCAP file to `stream` (opened binary); call finish() to complete it."""
+
+    def __init__(self, stream: BinaryIO, *, chunk_size: int = 256 * 1024, profile: str = "ros2",
+                 library: str = "ftcollect", compression_level: int = 3) -> None:
+        self._f = stream
+        self._offset = 0
+        self._crc = 0
+        self.chunk_size = chunk_size
+        self._zstd = zstandard.ZstdCompressor(level=compression_level)
+        self._schemas: list[bytes] = []
+        self._channels: list[bytes] = []
+        self._channel_ids: list[int] = []
+        self._metadata_index: list[bytes] = []
+        self._chunk_index: list[bytes] = []
+        self._counts: dict[int, int] = defaultdict(int)
+        self._message_count = 0
+        self._start_time: int | None = None
+        self._end_time = 0
+        self._chunks = 0
+        self._metadata = 0
+        self._open_chunk()
+        self._write(MAGIC)
+        self._write(_record(OP_HEADER, _str(profile) + _str(library)))
+
+    # -- low level ------------------------------------------------------------------------
+    def _write(self, data: bytes) -> None:
+        self._f.write(data)
+        self._offset += len(data)
+        self._crc = zlib.crc32(data, self._crc)
+
+    def _open_chunk(self) -> None:
+        self._buf: list[bytes] = []
+        self._buf_size = 0
+        self._index: dict[int, list[tuple[int, int]]] = defaultdict(list)
+        self._chunk_start: int | None = None
+        self._chunk_end = 0
+
+    # -- definitions ----------------------------------------------------------------------
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        rec = _record(OP_SCHEMA, struct.pack("<H", sid) + _str(name) + _str(encoding)
+                      + struct.pack("<I", len(data)) + data)
+        self._schemas.append(rec)
+        self._write(rec)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict[str, str] | None = None) -> int:
+        cid = len(self._channels)
+        rec = _record(OP_CHANNEL, struct.pack("<HH", cid, schema_id) + _str(topic)
+                      + _str(message_encoding) + _map(metadata or {}))
+        self._channels.append(rec)
+        self._channel_ids.append(cid)
+        self._write(rec)
+        return cid
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._flush_chunk()
+        rec = _record(OP_METADATA, _str(name) + _map(data))
+        self._metadata_index.append(_record(OP_METADATA_INDEX, struct.pack("<QQ", self._offset, len(rec))
+                                            + _str(name)))
+        self._metadata += 1
+        self._write(rec)
+
+    # -- messages -------------------------------------------------------------------------
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        self._index[channel_id].append((log_time, self._buf_size))
+        header = _MESSAGE.pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence,
+                               log_time, publish_time)
+        self._buf.append(header)
+        self._buf.append(data)
+        self._buf_size += len(header) + len(data)
+        if self._chunk_start is None or log_time < self._chunk_start:
+            self._chunk_start = log_time
+        if log_time > self._chunk_end:
+            self._chunk_end = log_time
+        self._counts[channel_id] += 1
+        self._message_count += 1
+        if self._buf_size >= self.chunk_size:
+            self._flush_chunk()
+
+    def add_frame(self, log_time: int, sequence: int, messages: list[tuple[int, bytes]]) -> None:
+        """Several messages of one instant (channel id, data), as add_message() each."""
+        buf, index, counts = self._buf, self._index, self._counts
+        size = self._buf_size
+        pack = _MESSAGE.pack
+        for channel_id, data in messages:
+            index[channel_id].append((log_time, size))
+            header = pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, log_time)
+            buf.append(header)
+            buf.append(data)
+            size += len(header) + len(data)
+            counts[channel_id] += 1
+        self._buf_size = size
+        self._message_count += len(messages)
+        if self._chunk_start is None or log_time < self._chunk_start:
+            self._chunk_start = log_time
+        if log_time > self._chunk_end:
+            self._chunk_end = log_time
+        if size >= self.chunk_size:
+            self._flush_chunk()
+
+    def flush(self) -> None:
+        """Close the open chunk now (it is what a crash would lose)."""
+        self._flush_chunk()
+        self._f.flush()
+
+    def _flush_chunk(self) -> None:
+        if not self._buf:
+            return
+        records = b"".join(self._buf)
+        compressed = self._zstd.compress(records)
+        start, end = self._chunk_start or 0, self._chunk_end
+        content = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records)) + _str("zstd")
+                   + struct.pack("<Q", len(compressed)) + compressed)
+        chunk_offset = self._offset
+        self._write(_record(OP_CHUNK, content))
+        chunk_length = self._offset - chunk_offset
+        index_offsets = []
+        index_start = self._offset
+        for cid in sorted(self._index):
+            entries = self._index[cid]
+            body = struct.pack(f"<{2 * len(entries)}Q", *(v for e in entries for v in e))
+            index_offsets.append((cid, self._offset))
+            self._write(_record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(body)) + body))
+        offsets = b"".join(struct.pack("<HQ", cid, off) for cid, off in index_offsets)
+        self._chunk_index.append(_record(OP_CHUNK_INDEX, struct.pack("<QQQQ", start, end, chunk_offset, chunk_length)
+                                         + struct.pack("<I", len(offsets)) + offsets
+                                         + struct.pack("<Q", self._offset - index_start) + _str("zstd")
+                                         + struct.pack("<QQ", len(compressed), len(records))))
+        self._start_time = start if self._start_time is None else min(self._start_time, start)
+        self._end_time = max(self._end_time, end)
+        self._chunks += 1
+        self._open_chunk()
+
+    # -- the end ----------------------------------------------------------------------------
+    def finish(self) -> None:
+        self._flush_chunk()
+        self._write(_record(OP_DATA_END, struct.pack("<I", self._crc)))
+        summary_start = self._offset
+        self._crc = 0                      # from here on: the summary CRC
+        groups: list[tuple[int, int, int]] = []
+
+        def group(opcode: int, records: list[bytes]) -> None:
+            if not records:
+                return
+            start = self._offset
+            for r in records:
+                self._write(r)
+            groups.append((opcode, start, self._offset - start))
+
+        counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in sorted(self._counts.items()))
+        stats = _record(OP_STATISTICS, struct.pack("<QHIIIIQQ", self._message_count, len(self._schemas),
+                                                   len(self._channels), 0, self._metadata, self._chunks,
+                                                   self._start_time or 0, self._end_time)
+                        + struct.pack("<I", len(counts)) + counts)
+        group(OP_SCHEMA, self._schemas)
+        group(OP_CHANNEL, self._channels)
+        group(OP_STATISTICS, [stats])
+        group(OP_METADATA_INDEX, self._metadata_index)
+        group(OP_CHUNK_INDEX, self._chunk_index)
+        offset_start = self._offset
+        for opcode, start, length in groups:
+            self._write(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", opcode, start, length)))
+        head = struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, offset_start)
+        self._crc = zlib.crc32(head, self._crc)
+        self._f.write(head + struct.pack("<I", self._crc) + MAGIC)
+        self._f.flush()
