@@ -177,3 +177,27 @@ def test_writer_refuses_to_overwrite(tmp_path):
         LogWriter(path, {}, ("a",), with_truth=False).open()
     r = recover(path, tmp_path / "copy.mcap")
     assert r.complete and r.messages == 2                     # joint states + command
+
+
+def test_ctrl_c_finishes_the_current_log_cleanly(tmp_path):
+    code = (f"from ftcollect.cli import main; main(['fsds', '--ik-class', '1', '--duration', '10m', "
+            f"'--episode', '60s', '--out', {str(tmp_path)!r}])")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        active = list(tmp_path.glob("*.mcap.active"))
+        if active and active[0].stat().st_size > 100_000:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert "Aborted" in err.decode()
+    assert not list(tmp_path.glob("*.active"))
+    logs = list(tmp_path.glob("*.mcap"))
+    assert len(logs) == 1
+    with open(logs[0], "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        stats = reader.get_summary().statistics
+        events = [m for m in reader.iter_messages(topics=["/events"])]
+    assert stats.channel_message_counts and stats.message_count > 1000
+    assert len(events) == 2                                     # start, and the end written on the way out
