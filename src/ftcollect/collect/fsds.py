@@ -123,6 +123,8 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     sampler = PoseSampler(c, classes, model, seed=spec.seed, checker=checker)
     planner = JointPlanner(checker)
     limits = JointLimits.low_speed(model.params, config.speed_fraction)
+    # the approach to the class region is not recorded: it may go faster
+    approach = JointLimits.low_speed(model.params, min(1.0, 3 * config.speed_fraction))
     ik = ArmIK(model)
     monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, config.control_period,
                             config.safety, tip_position=lambda q: ik.forward(q)[1],
@@ -144,7 +146,8 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 except PlanningError:
                     failures += 1
                     continue                  # the sampler moves on
-                traj = time_parametrize(plan.waypoints, limits, config.control_period)
+                traj = time_parametrize(plan.waypoints, approach if segments == 0 else limits,
+                                        config.control_period)
                 segments += 1
                 q = goal
                 yield traj.q, traj.qd
@@ -159,18 +162,22 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             log.event(_ns(t0), "fsds_start", ik_class=config.ik_class, episode=spec.index)
             if config.pushes:
                 operator.push_randomly(spec.seed)
+            # the tick loop: bound methods looked up once
+            send, step, read, check = robot.send_setpoint, robot.step, robot.read_state, monitor.check
+            write = log.write_values
+            truth = robot.true_external_wrench if has_truth else None
             while frames < spec.frames and stop is None:
                 seg_q, seg_qd = next(moves)
                 for qk, qdk in zip(seg_q, seg_qd):
-                    robot.send_setpoint(qk, qdk)
-                    robot.step()
-                    s = robot.read_state()
-                    stop = monitor.check(s)
+                    send(qk, qdk)
+                    step()
+                    s = read()
+                    stop = check(s)
                     if stop is not None:
                         log.event(_ns(s.stamp), "safety_stop", reason=stop)
                         break
-                    log.write_values(_ns(s.stamp), s.position, s.current, s.wrench, qk, qdk,
-                                     robot.true_external_wrench() if has_truth else None)
+                    write(int(round(s.stamp * 1e9)), s.position, s.current, s.wrench, qk, qdk,
+                          truth() if truth is not None else None)
                     frames += 1
                     if frames == spec.frames:
                         break
@@ -222,10 +229,17 @@ def collect_fsds(config: FsdsConfig, out_dir: str | Path, backend: Backend, *, w
             if progress:
                 progress(results[-1])
     else:
-        with mp.get_context("spawn").Pool(workers) as pool:
+        with _pool_context().Pool(workers) as pool:
             for r in pool.imap(_run_one, jobs):
                 results.append(r)
                 if progress:
                     progress(r)
     return FsdsSummary(episodes=results, wall_s=time.perf_counter() - begin,
                        control_period=config.control_period)
+
+
+def _pool_context():
+    # fork where the platform has it: the workers inherit the imported libraries (MuJoCo,
+    # Pinocchio, OMPL, the ROS type store) instead of importing them again (~1 s each)
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods else "spawn")

@@ -96,7 +96,7 @@ class LogWriter:
                                                     **self.metadata}.items()})
         self._writer = w
         self._layouts = _layouts(self.joint_names, self.ft_frame)
-        self._packers = (self._layouts["joint_states"].pack, self._layouts["wrench"].pack,
+        self._packers = (self._layouts["joint_states"].pack, self._layouts["wrench"].pack_flat,
                          self._layouts["command"].pack)
         ch = self._channels
         self._frame_channels = (ch["/joint_states"], ch["/ft_sensor/wrench"], ch["/joint_command"],
@@ -132,10 +132,10 @@ class LogWriter:
         c_js, c_ft, c_cmd, c_true = self._frame_channels
         msgs = [(c_js, js(t, position, current))]
         if wrench is not None:
-            msgs.append((c_ft, wr(t, wrench[:3], wrench[3:])))
+            msgs.append((c_ft, wr(t, wrench)))
         msgs.append((c_cmd, cmd(t, command, command_velocity)))
         if true_wrench is not None and c_true is not None:
-            msgs.append((c_true, wr(t, true_wrench[:3], true_wrench[3:])))
+            msgs.append((c_true, wr(t, true_wrench)))
         assert self._writer is not None
         # the frame's messages share its sequence number: the frame index of the episode
         self._writer.add_frame(t, self.frames, msgs)

@@ -95,16 +95,42 @@ def time_parametrize(waypoints: np.ndarray, limits: JointLimits, period: float) 
     t = np.arange(1, count + 1) * period
     q, qd, qdd = (np.empty((count, n)) for _ in range(3))
     starts = np.cumsum([0.0] + [s.duration for s in segments])
-    seg = 0
-    for k, tk in enumerate(t):
-        while seg < len(segments) - 1 and tk > starts[seg + 1]:
-            seg += 1
-        local = min(tk - starts[seg], segments[seg].duration) if segments else 0.0
-        if segments:
-            p, v, acc = segments[seg].at_time(local)
-        else:
-            p, v, acc = waypoints[-1], np.zeros(n), np.zeros(n)
-        q[k], qd[k], qdd[k] = p, v, acc
+    # each segment's samples: those after its start (the first segment from t = period)
+    first = np.searchsorted(t, starts[:-1], side="right")
+    last = np.searchsorted(t, starts[1:], side="right")
+    last[-1] = count if segments else 0
+    for seg, traj in enumerate(segments):
+        rows = slice(int(first[seg]), int(last[seg]))
+        _sample_segment(traj, t[rows] - starts[seg], q[rows], qd[rows], qdd[rows])
     if segments:
         q[-1], qd[-1], qdd[-1] = waypoints[-1], 0.0, 0.0     # end exactly at rest on the goal
+    else:
+        q[:], qd[:], qdd[:] = waypoints[-1], 0.0, 0.0
     return JointTrajectory(t=t, q=q, qd=qd, qdd=qdd)
+
+
+def _sample_segment(traj: RuckigTrajectory, local: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                    qdd: np.ndarray) -> None:
+    """Fill q, qd, qdd (k, n) at `local` times (s from the segment start).
+
+    A phase-synchronized rest-to-rest segment has the same seven jerk phases on every joint,
+    so the piecewise-cubic position is evaluated for all samples and joints in numpy; other
+    segments fall back to Ruckig's at_time per sample."""
+    local = np.minimum(local, traj.duration)
+    profiles = traj.profiles[0]
+    phases = np.array([pr.t for pr in profiles])
+    braking = any(pr.brake.duration > 0 for pr in profiles)
+    if not braking and np.allclose(phases, phases[0], rtol=0, atol=1e-12):
+        edges = np.concatenate([[0.0], np.cumsum(phases[0])])
+        k = np.clip(np.searchsorted(edges, local, side="right") - 1, 0, 6)
+        dt = (local - edges[k])[:, None]
+        j = np.array([pr.j for pr in profiles]).T[k]          # (samples, joints)
+        a = np.array([pr.a for pr in profiles]).T[k]
+        v = np.array([pr.v for pr in profiles]).T[k]
+        p = np.array([pr.p for pr in profiles]).T[k]
+        q[:] = p + dt * (v + dt * (a / 2 + dt * j / 6))
+        qd[:] = v + dt * (a + dt * j / 2)
+        qdd[:] = a + dt * j
+        return
+    for i, tl in enumerate(local):
+        q[i], qd[i], qdd[i] = traj.at_time(float(tl))

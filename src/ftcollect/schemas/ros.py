@@ -81,6 +81,12 @@ class FixedLayout:
         for k, (_, n) in enumerate(self._arrays):
             fmt += f"{len(pieces[k + 1])}s{n}d"
         self._struct = struct.Struct(fmt + f"{len(pieces[-1])}s")
+        # arrays that follow each other with nothing between (a wrench's force and torque)
+        # can also be given as one: pack_flat(stamp, values) with all floats in field order
+        self._flat = None
+        if all(len(piece) == 0 for piece in pieces[2:-1]):
+            n = sum(size for _, size in self._arrays)
+            self._flat = struct.Struct(f"<{len(pieces[0])}siI{len(pieces[1])}s{n}d{len(pieces[-1])}s")
         if not self._stamp_first or [o for o, _ in cuts[1:]] != [o for o, _ in self._arrays]:
             raise ValueError(f"{msgtype}: expected the stamp first and the arrays in field order")
 
@@ -102,6 +108,14 @@ class FixedLayout:
         if offset < 0:
             raise ValueError(f"cannot locate {field} in {self.msgtype}")
         return offset, value.size
+
+    def pack_flat(self, stamp_ns: int, values: np.ndarray) -> bytes:
+        """pack() for a layout whose arrays are contiguous, with all their floats in one array."""
+        if self._flat is None:
+            raise ValueError(f"{self.msgtype}: the arrays are not contiguous; use pack()")
+        p = self._pieces
+        return self._flat.pack(p[0], stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, p[1],
+                               *values.tolist(), p[-1])
 
     def pack(self, stamp_ns: int, *arrays: np.ndarray) -> bytes:
         """The payload with this stamp (ns) and these float64 arrays, in `fields` order."""

@@ -369,6 +369,8 @@ class SimRobot:
         return -buf[self._force_first]
 
     def _external_wrench(self, d: mujoco.MjData) -> np.ndarray:
+        if self._hand_force is None and d.ncon == 0:
+            return np.zeros(6)                   # nothing touches the tool
         m = self._m
         site = self._ft_site
         origin = d.site_xpos[site] if site is not None else d.xpos[self._tool]
