@@ -201,3 +201,21 @@ def test_ctrl_c_finishes_the_current_log_cleanly(tmp_path):
         events = [m for m in reader.iter_messages(topics=["/events"])]
     assert stats.channel_message_counts and stats.message_count > 1000
     assert len(events) == 2                                     # start, and the end written on the way out
+
+
+def test_one_struct_frame_path_writes_the_same_file_as_message_by_message(tmp_path):
+    names = tuple(f"joint{i}" for i in range(1, 7))
+    rng = np.random.default_rng(0)
+    frames = [(k * 10_000_000, *[rng.normal(size=6) for _ in range(6)]) for k in range(1000)]
+    fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
+    with LogWriter(fast, {}, names, with_truth=True) as w:
+        for t, q, i, ft, c, cv, tw in frames:
+            w.write_values(t, q, i, ft, c, cv, tw)
+    with LogWriter(slow, {}, names, with_truth=True) as w:
+        js, wr, cmd = w._packers
+        ch = w._frame_channels
+        for t, q, i, ft, c, cv, tw in frames:
+            w._writer.add_frame(t, w.frames, [(ch[0], js(t, q, i)), (ch[1], wr(t, ft)),
+                                              (ch[2], cmd(t, c, cv)), (ch[3], wr(t, tw))])
+            w.frames += 1
+    assert fast.read_bytes() == slow.read_bytes()

@@ -24,8 +24,10 @@ OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 
 OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
 OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
 
-_MESSAGE = struct.Struct("<BQHIQQ")      # opcode, length, channel, sequence, log time, publish time
+MESSAGE_HEADER = "BQHIQQ"                 # opcode, length, channel, sequence, log time, publish time
+_MESSAGE = struct.Struct("<" + MESSAGE_HEADER)
 _MESSAGE_FIXED = 2 + 4 + 8 + 8
+MESSAGE_RECORD_OVERHEAD = _MESSAGE.size   # bytes of a message record before its data
 
 
 def _str(s: str) -> bytes:
@@ -144,6 +146,25 @@ class McapWriter:
         if log_time > self._chunk_end:
             self._chunk_end = log_time
         if size >= self.chunk_size:
+            self._flush_chunk()
+
+    def add_records(self, log_time: int, blob: bytes, entries: tuple[tuple[int, int], ...]) -> None:
+        """Message records of one instant packed by the caller into `blob` (opcode, length,
+        channel, sequence, times, data each, as add_message writes them); `entries` gives
+        each record's (channel id, offset in blob) for the indexes."""
+        size = self._buf_size
+        index, counts = self._index, self._counts
+        for channel_id, offset in entries:
+            index[channel_id].append((log_time, size + offset))
+            counts[channel_id] += 1
+        self._buf.append(blob)
+        self._buf_size = size + len(blob)
+        self._message_count += len(entries)
+        if self._chunk_start is None or log_time < self._chunk_start:
+            self._chunk_start = log_time
+        if log_time > self._chunk_end:
+            self._chunk_end = log_time
+        if self._buf_size >= self.chunk_size:
             self._flush_chunk()
 
     def flush(self) -> None:

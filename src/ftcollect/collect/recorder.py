@@ -22,7 +22,7 @@ from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 from ftcollect import __version__
-from ftcollect.collect.mcap_writer import McapWriter
+from ftcollect.collect.mcap_writer import MESSAGE_HEADER, MESSAGE_RECORD_OVERHEAD, OP_MESSAGE, McapWriter
 from ftcollect.errors import FtcollectError
 from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
 
@@ -101,6 +101,21 @@ class LogWriter:
         ch = self._channels
         self._frame_channels = (ch["/joint_states"], ch["/ft_sensor/wrench"], ch["/joint_command"],
                                 ch.get("/sim/external_wrench"))
+        # one struct for the four records of a usual frame (header + payload each)
+        L = self._layouts
+        fixed = MESSAGE_RECORD_OVERHEAD - 9          # record length counts from the channel id
+        self._len_js, self._len_ft, self._len_cmd = (fixed + L[k].size for k in ("joint_states", "wrench", "command"))
+        parts = [(L["joint_states"].payload_format, L["joint_states"].size, self._frame_channels[0]),
+                 (L["wrench"].flat_format, L["wrench"].size, self._frame_channels[1]),
+                 (L["command"].payload_format, L["command"].size, self._frame_channels[2]),
+                 (L["wrench"].flat_format, L["wrench"].size, self._frame_channels[3])]
+        fmt, entries, offset = "<", [], 0
+        for payload_format, size, cid in parts:
+            fmt += MESSAGE_HEADER + payload_format
+            entries.append((cid, offset))
+            offset += MESSAGE_RECORD_OVERHEAD + size
+        self._frame_struct = struct.Struct(fmt)
+        self._frame_entries = tuple(entries)
         self._seq: dict[str, int] = {name: 0 for name in self._channels}
 
     def close(self) -> None:
@@ -128,15 +143,25 @@ class LogWriter:
                      command: np.ndarray, command_velocity: np.ndarray,
                      true_wrench: np.ndarray | None) -> None:
         """write() without building a Frame: the tick loop's path (t in ns)."""
-        js, wr, cmd = self._packers
         c_js, c_ft, c_cmd, c_true = self._frame_channels
+        assert self._writer is not None
+        if wrench is not None and true_wrench is not None and c_true is not None:
+            # the usual frame: its four message records in one struct call
+            L, seq = self._layouts, self.frames
+            args = [OP_MESSAGE, self._len_js, c_js, seq, t, t, *L["joint_states"].args(t, position, current),
+                    OP_MESSAGE, self._len_ft, c_ft, seq, t, t, *L["wrench"].flat_args(t, wrench),
+                    OP_MESSAGE, self._len_cmd, c_cmd, seq, t, t, *L["command"].args(t, command, command_velocity),
+                    OP_MESSAGE, self._len_ft, c_true, seq, t, t, *L["wrench"].flat_args(t, true_wrench)]
+            self._writer.add_records(t, self._frame_struct.pack(*args), self._frame_entries)
+            self.frames += 1
+            return
+        js, wr, cmd = self._packers
         msgs = [(c_js, js(t, position, current))]
         if wrench is not None:
             msgs.append((c_ft, wr(t, wrench)))
         msgs.append((c_cmd, cmd(t, command, command_velocity)))
         if true_wrench is not None and c_true is not None:
             msgs.append((c_true, wr(t, true_wrench)))
-        assert self._writer is not None
         # the frame's messages share its sequence number: the frame index of the episode
         self._writer.add_frame(t, self.frames, msgs)
         self.frames += 1

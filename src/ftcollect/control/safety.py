@@ -34,13 +34,21 @@ class SafetyMonitor:
         self._vmin = float(self._vmax.min())
         self._f2 = limits.max_force ** 2
         self._t2 = limits.max_torque ** 2
+        self._limit_clearance = -1.0     # rad every joint is still from its limits, at least
 
     def check(self, state: RobotState) -> str | None:
         q = state.position
-        if not ((q - self._lo) * (self._hi - q)).min() >= -1e-6:
-            j = int(np.argmin(np.minimum(q - self._lo, self._hi - q)))
-            return f"joint{j + 1} at {q[j]:.4f} rad is beyond its position limits"
-        if self._prev is not None and np.abs(q - self._prev).max() > self._vmin:
+        # position limits: the nearest limit's distance, spent by each step's largest joint
+        # move, and measured again only when used up (exact: no joint can cross unnoticed)
+        step = float(np.abs(q - self._prev).max()) if self._prev is not None else 0.0
+        self._limit_clearance -= step
+        if self._limit_clearance <= 0.0:
+            margin = np.minimum(q - self._lo, self._hi - q)
+            self._limit_clearance = float(margin.min())
+            if not self._limit_clearance >= -1e-6:
+                j = int(np.argmin(margin))
+                return f"joint{j + 1} at {q[j]:.4f} rad is beyond its position limits"
+        if step > self._vmin:
             over = np.abs(q - self._prev) > self._vmax
             if over.any():
                 j = int(np.argmax(over))

@@ -80,13 +80,17 @@ class FixedLayout:
         fmt = f"<{len(pieces[0])}siI"
         for k, (_, n) in enumerate(self._arrays):
             fmt += f"{len(pieces[k + 1])}s{n}d"
-        self._struct = struct.Struct(fmt + f"{len(pieces[-1])}s")
+        self.payload_format = fmt[1:] + f"{len(pieces[-1])}s"      # without the byte order
+        self.size = len(template)
+        self._struct = struct.Struct("<" + self.payload_format)
         # arrays that follow each other with nothing between (a wrench's force and torque)
         # can also be given as one: pack_flat(stamp, values) with all floats in field order
-        self._flat = None
+        self._flat: struct.Struct | None = None
+        self.flat_format = ""
         if all(len(piece) == 0 for piece in pieces[2:-1]):
             n = sum(size for _, size in self._arrays)
-            self._flat = struct.Struct(f"<{len(pieces[0])}siI{len(pieces[1])}s{n}d{len(pieces[-1])}s")
+            self.flat_format = f"{len(pieces[0])}siI{len(pieces[1])}s{n}d{len(pieces[-1])}s"
+            self._flat = struct.Struct("<" + self.flat_format)
         if not self._stamp_first or [o for o, _ in cuts[1:]] != [o for o, _ in self._arrays]:
             raise ValueError(f"{msgtype}: expected the stamp first and the arrays in field order")
 
@@ -113,19 +117,26 @@ class FixedLayout:
         """pack() for a layout whose arrays are contiguous, with all their floats in one array."""
         if self._flat is None:
             raise ValueError(f"{self.msgtype}: the arrays are not contiguous; use pack()")
-        p = self._pieces
-        return self._flat.pack(p[0], stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, p[1],
-                               *values.tolist(), p[-1])
+        return self._flat.pack(*self.flat_args(stamp_ns, values))
 
     def pack(self, stamp_ns: int, *arrays: np.ndarray) -> bytes:
         """The payload with this stamp (ns) and these float64 arrays, in `fields` order."""
+        return self._struct.pack(*self.args(stamp_ns, *arrays))
+
+    def args(self, stamp_ns: int, *arrays: np.ndarray) -> list:
+        """The values `payload_format` packs, for building several payloads in one call."""
         p = self._pieces
         args: list = [p[0], stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000]
         for k, values in enumerate(arrays):
             args.append(p[k + 1])
             args.extend(values.tolist())
         args.append(p[-1])
-        return self._struct.pack(*args)
+        return args
+
+    def flat_args(self, stamp_ns: int, values: np.ndarray) -> list:
+        """The values `flat_format` packs (see pack_flat)."""
+        p = self._pieces
+        return [p[0], stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, p[1], *values.tolist(), p[-1]]
 
 
 def _get(msg, dotted: str):
