@@ -105,17 +105,21 @@ class LogWriter:
         L = self._layouts
         fixed = MESSAGE_RECORD_OVERHEAD - 9          # record length counts from the channel id
         self._len_js, self._len_ft, self._len_cmd = (fixed + L[k].size for k in ("joint_states", "wrench", "command"))
-        parts = [(L["joint_states"].payload_format, L["joint_states"].size, self._frame_channels[0]),
-                 (L["wrench"].flat_format, L["wrench"].size, self._frame_channels[1]),
-                 (L["command"].payload_format, L["command"].size, self._frame_channels[2]),
-                 (L["wrench"].flat_format, L["wrench"].size, self._frame_channels[3])]
-        fmt, entries, offset = "<", [], 0
-        for payload_format, size, cid in parts:
-            fmt += MESSAGE_HEADER + payload_format
-            entries.append((cid, offset))
-            offset += MESSAGE_RECORD_OVERHEAD + size
-        self._frame_struct = struct.Struct(fmt)
-        self._frame_entries = tuple(entries)
+        self._frame_struct: struct.Struct | None = None
+        self._frame_entries: tuple[tuple[int, int], ...] = ()
+        c_true = self._frame_channels[3]
+        if c_true is not None:
+            parts = [(L["joint_states"].payload_format, L["joint_states"].size, self._frame_channels[0]),
+                     (L["wrench"].flat_format, L["wrench"].size, self._frame_channels[1]),
+                     (L["command"].payload_format, L["command"].size, self._frame_channels[2]),
+                     (L["wrench"].flat_format, L["wrench"].size, c_true)]
+            fmt, entries, offset = "<", [], 0
+            for payload_format, size, cid in parts:
+                fmt += MESSAGE_HEADER + payload_format
+                entries.append((cid, offset))
+                offset += MESSAGE_RECORD_OVERHEAD + size
+            self._frame_struct = struct.Struct(fmt)
+            self._frame_entries = tuple(entries)
         self._seq: dict[str, int] = {name: 0 for name in self._channels}
 
     def close(self) -> None:
@@ -145,7 +149,7 @@ class LogWriter:
         """write() without building a Frame: the tick loop's path (t in ns)."""
         c_js, c_ft, c_cmd, c_true = self._frame_channels
         assert self._writer is not None
-        if wrench is not None and true_wrench is not None and c_true is not None:
+        if wrench is not None and true_wrench is not None and self._frame_struct is not None:
             # the usual frame: its four message records in one struct call
             L, seq = self._layouts, self.frames
             args = [OP_MESSAGE, self._len_js, c_js, seq, t, t, *L["joint_states"].args(t, position, current),
