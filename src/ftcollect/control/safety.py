@@ -15,7 +15,7 @@ class SafetyLimits:
     max_torque: float = 15.0          # Nm
     velocity_factor: float = 1.05     # measured joint speed vs the robot's velocity limits
     workspace_margin: float = 0.15    # m the tool tip may leave the class box by
-    workspace_every: int = 10         # check the workspace every k samples (FK is the cost)
+    workspace_every: int = 20         # check the workspace every k samples (FK is the cost)
 
 
 class SafetyMonitor:

@@ -173,6 +173,7 @@ class SimRobot:
         self._slope = self._zeros
         self._qd_ff = self._zeros
         self._q_target = self._q_cmd
+        self._limit_clearance = 0.0              # measure at the first setpoint
         self._pending = False
         self._hand_on = False
         self._hand_force = None
@@ -202,17 +203,22 @@ class SimRobot:
         if q.shape != self._shape:
             raise SetpointError(f"setpoint must have shape {self._shape} in joint order "
                                 f"{', '.join(self.joint_names)}; got shape {q.shape}")
-        # hot path: one reduction each; NaN fails the comparisons too
-        if not ((q - self._lo) * (self._hi - q)).min() >= 0.0:
-            self._refuse_position(q, "setpoint")
         slope = (q - self._q_cmd) * self._inv_period
-        if not np.abs(slope).max() <= self._min_velocity_limit:
+        speed = float(np.abs(slope).max())           # NaN fails the comparisons below
+        if not speed <= self._min_velocity_limit:
+            self._check_position(q, "setpoint")
             self._check_velocity(slope, "setpoint step")
+        # position limits: the last full check's clearance, spent by each setpoint's largest
+        # joint step, is checked again when used up (exact: no joint can cross unnoticed)
+        self._limit_clearance -= speed * self.control_period
+        if not self._limit_clearance > 0.0:
+            self._check_position(q, "setpoint")
+            self._limit_clearance = float(np.minimum(q - self._lo, self._hi - q).min())
         if velocity is not None:
             qd = np.asarray(velocity, dtype=float)
             if qd.shape != self._shape:
                 raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
-            if not np.abs(qd).max() <= self._min_velocity_limit:     # NaN fails this too
+            if not np.abs(qd).max() <= self._min_velocity_limit:
                 if not np.all(np.isfinite(qd)):
                     raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
                 self._check_velocity(qd, "feed-forward velocity")
@@ -374,14 +380,19 @@ class SimRobot:
         m = self._m
         site = self._ft_site
         origin = d.site_xpos[site] if site is not None else d.xpos[self._tool]
-        rot = (d.site_xmat[site] if site is not None else d.xmat[self._tool]).reshape(3, 3)
-        force = np.zeros(3)
-        torque = np.zeros(3)
+        xmat = d.site_xmat[site] if site is not None else d.xmat[self._tool]
+        out = np.zeros(6)
         if self._hand_force is not None:
+            # [torque, force] at the contact point, moved to the sensor frame in one C call
             f, t, p = self._hand_force
-            force += f
-            torque += t + _cross(p - origin, f)
+            spatial = np.concatenate([t, f])
+            buf = self._ft_buf
+            mujoco.mju_transformSpatial(buf, spatial, 1, origin, p, xmat)
+            out[:3], out[3:] = buf[3:], buf[:3]
         if d.ncon:
+            rot = xmat.reshape(3, 3)
+            force = np.zeros(3)
+            torque = np.zeros(3)
             geoms = d.contact.geom[: d.ncon]
             on_tool = np.isin(geoms, self._tool_geoms)
             buf = np.zeros(6)
@@ -395,7 +406,6 @@ class SimRobot:
                     f = -f
                 force += f
                 torque += _cross(c.pos - origin, f)
-        out = np.empty(6)
-        out[:3] = force @ rot
-        out[3:] = torque @ rot
+            out[:3] += force @ rot
+            out[3:] += torque @ rot
         return out
