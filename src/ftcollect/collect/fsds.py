@@ -24,6 +24,7 @@ from ftcollect.errors import FtcollectError
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
                                 PlanningError, PoseSampler, get_class, load_ik_classes,
                                 time_parametrize)
+from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.robot import GroundTruth
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import ToolName
@@ -131,7 +132,7 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                             box=(c.box_min, c.box_max))
     has_truth = isinstance(robot, GroundTruth)
     path = episode_path(out_dir, config, spec)
-    frames = segments = failures = 0
+    segments = failures = 0
     stop: str | None = None
     rng = np.random.default_rng(spec.seed)
     with robot, LogWriter(path, _metadata(config, spec, model), model.joint_names, with_truth=has_truth) as log:
@@ -152,47 +153,25 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 q = goal
                 yield traj.q, traj.qd
 
+        loop = TickLoop(robot, monitor, log)
         try:
             moves = motions()
-            approach_q, approach_qd = next(moves)            # to the class region, unrecorded
-            for qk, qdk in zip(approach_q, approach_qd):
-                robot.send_setpoint(qk, qdk)
-                robot.step()
-            t0 = robot.read_state().stamp
-            log.event(_ns(t0), "fsds_start", ik_class=config.ik_class, episode=spec.index)
+            TickLoop(robot).run(zip(*next(moves)))           # to the class region, unrecorded
+            log.event(stamp_ns(loop.state.stamp), "fsds_start", ik_class=config.ik_class, episode=spec.index)
             if config.pushes:
                 operator.push_randomly(spec.seed)
-            # the tick loop: bound methods looked up once
-            send, step, read, check = robot.send_setpoint, robot.step, robot.read_state, monitor.check
-            write = log.write_values
-            truth = robot.true_external_wrench if has_truth else None
-            while frames < spec.frames and stop is None:
+            while loop.frames < spec.frames and loop.stop is None:
                 seg_q, seg_qd = next(moves)
-                for qk, qdk in zip(seg_q, seg_qd):
-                    send(qk, qdk)
-                    step()
-                    s = read()
-                    stop = check(s)
-                    if stop is not None:
-                        log.event(_ns(s.stamp), "safety_stop", reason=stop)
-                        break
-                    write(int(round(s.stamp * 1e9)), s.position, s.current, s.wrench, qk, qdk,
-                          truth() if truth is not None else None)
-                    frames += 1
-                    if frames == spec.frames:
-                        break
+                loop.run(zip(seg_q, seg_qd), limit=spec.frames)
         except IKError as exc:
             stop = str(exc)
         finally:
+            frames, stop = loop.frames, stop or loop.stop
             operator.hands_off()
-            log.event(_ns(robot.read_state().stamp), "fsds_end", frames=frames, segments=segments,
+            log.event(stamp_ns(robot.read_state().stamp), "fsds_end", frames=frames, segments=segments,
                       plan_failures=failures, stop=stop)
     return EpisodeResult(index=spec.index, path=path, frames=frames, segments=segments,
                          plan_failures=failures, stop_reason=stop, wall_s=time.perf_counter() - begin)
-
-
-def _ns(stamp: float) -> int:
-    return int(round(stamp * 1e9))
 
 
 def _run_one(args: tuple[FsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:

@@ -51,13 +51,15 @@ class LogWriter:
     """Write one episode. Use as a context manager; refuses to overwrite a file."""
 
     def __init__(self, path: str | os.PathLike, metadata: dict[str, Any], joint_names: tuple[str, ...],
-                 ft_frame: str = "ft_frame", *, with_truth: bool, chunk_size: int = CHUNK_SIZE) -> None:
+                 ft_frame: str = "ft_frame", *, with_truth: bool, with_reference: bool = False,
+                 chunk_size: int = CHUNK_SIZE) -> None:
         self.path = Path(path)
         self.active = self.path.with_name(self.path.name + ACTIVE_SUFFIX)
         self.metadata = metadata
         self.joint_names = joint_names
         self.ft_frame = ft_frame
         self.with_truth = with_truth
+        self.with_reference = with_reference     # a recipe with a reference wrench (csds, pids)
         self.chunk_size = chunk_size
         self.frames = 0
         self._file: Any = None
@@ -86,6 +88,8 @@ class LogWriter:
         for topic in TOPICS.values():
             if topic.name == "/sim/external_wrench" and not self.with_truth:
                 continue
+            if topic.name == "/reference/wrench" and not self.with_reference:
+                continue
             text, _ = store.generate_msgdef(topic.msgtype, ros_version=2)
             schema = w.register_schema(name=topic.msgtype, encoding="ros2msg", data=text.encode())
             self._channels[topic.name] = w.register_channel(topic=topic.name, message_encoding="cdr",
@@ -105,6 +109,7 @@ class LogWriter:
         L = self._layouts
         fixed = MESSAGE_RECORD_OVERHEAD - 9          # record length counts from the channel id
         self._len_js, self._len_ft, self._len_cmd = (fixed + L[k].size for k in ("joint_states", "wrench", "command"))
+        self._arg_builders = (L["joint_states"].args, L["wrench"].flat_args, L["command"].args)
         self._frame_struct: struct.Struct | None = None
         self._frame_entries: tuple[tuple[int, int], ...] = ()
         c_true = self._frame_channels[3]
@@ -151,11 +156,12 @@ class LogWriter:
         assert self._writer is not None
         if wrench is not None and true_wrench is not None and self._frame_struct is not None:
             # the usual frame: its four message records in one struct call
-            L, seq = self._layouts, self.frames
-            args = [OP_MESSAGE, self._len_js, c_js, seq, t, t, *L["joint_states"].args(t, position, current),
-                    OP_MESSAGE, self._len_ft, c_ft, seq, t, t, *L["wrench"].flat_args(t, wrench),
-                    OP_MESSAGE, self._len_cmd, c_cmd, seq, t, t, *L["command"].args(t, command, command_velocity),
-                    OP_MESSAGE, self._len_ft, c_true, seq, t, t, *L["wrench"].flat_args(t, true_wrench)]
+            js_args, wr_args, cmd_args = self._arg_builders
+            seq = self.frames
+            args = [OP_MESSAGE, self._len_js, c_js, seq, t, t, *js_args(t, position, current),
+                    OP_MESSAGE, self._len_ft, c_ft, seq, t, t, *wr_args(t, wrench),
+                    OP_MESSAGE, self._len_cmd, c_cmd, seq, t, t, *cmd_args(t, command, command_velocity),
+                    OP_MESSAGE, self._len_ft, c_true, seq, t, t, *wr_args(t, true_wrench)]
             self._writer.add_records(t, self._frame_struct.pack(*args), self._frame_entries)
             self.frames += 1
             return
