@@ -14,8 +14,13 @@ $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev]'
 	touch $@
 
+DEMO := demo-output
+
 demo: $(VENV)/.installed
-	$(BIN)/ftcollect sim-check --seconds 20
+	$(BIN)/ftcollect sim-check --seconds 10
+	rm -rf $(DEMO)
+	$(BIN)/ftcollect fsds --ik-class 1 --duration 2m --episode 60s --seed 0 --workers 2 --out $(DEMO)/logs
+	$(BIN)/ftcollect info $(DEMO)/logs/*.mcap
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest
@@ -24,4 +29,4 @@ bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_sim.py
 
 clean:
-	rm -rf $(VENV) build dist .pytest_cache
+	rm -rf $(VENV) build dist .pytest_cache $(DEMO)

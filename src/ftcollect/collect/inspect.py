@@ -34,7 +34,7 @@ def summarize(path: str | Path) -> str:
     for cid, channel in sorted(summary.channels.items()):
         n = st.channel_message_counts.get(cid, 0)
         schema = summary.schemas[channel.schema_id].name
-        rate = f", {n / duration:.1f} Hz" if duration > 0 and n > 1 else ""
+        rate = f", {n / duration:.1f} Hz" if duration > 0 and n > 10 else ""
         lines.append(f"  {channel.topic:24s} {schema:34s} {n:8d}{rate}")
     fm = meta.get(METADATA_NAME)
     if fm:
