@@ -22,6 +22,7 @@ FORBIDDEN = {
     "collect": {"sim", "datasets", "train", "cli", "click", "torch"},
     "control": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
     "schemas": {"sim", "collect", "planners", "control", "cli", "click", "torch"},
+    "datasets": {"sim", "collect", "control", "train", "cli", "click", "torch"},
 }
 
 

@@ -186,5 +186,36 @@ def recover_cmd(file: str, output: str | None) -> None:
                    f"of {r.source} (the chunk that was still being written)")
 
 
+@main.command("convert")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True))
+@click.option("--name", required=True, help="Release name, e.g. vs060-sim.")
+@click.option("--version", "version", required=True, help="Semantic version X.Y.Z; never overwritten.")
+@click.option("--out", "registry", type=click.Path(file_okay=False), required=True, help="Registry directory.")
+@click.option("--split", default="0.8/0.1/0.1", show_default=True, help="train/validation/test fractions.")
+@click.option("--cutoff", type=click.FloatRange(min=0.1), default=10.0, show_default=True,
+              help="Butterworth cutoff (Hz) of the velocity and acceleration filters.")
+@click.option("--zero-phase", is_flag=True, help="Filter forward-backward (offline only) instead of causally.")
+def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str, split: str,
+                cutoff: float, zero_phase: bool) -> None:
+    """Convert ftcollect logs (files or directories) into a versioned Parquet release."""
+    from ftcollect.datasets.release import ConvertOptions, convert
+    from ftcollect.datasets.signals import DerivativeFilter
+
+    try:
+        fractions = tuple(float(x) for x in split.split("/"))
+    except ValueError as exc:
+        raise click.BadParameter("--split is like 0.8/0.1/0.1") from exc
+    if len(fractions) != 3:
+        raise click.BadParameter("--split needs three fractions: train/validation/test")
+    options = ConvertOptions(split=(fractions[0], fractions[1], fractions[2]),
+                             derivative=DerivativeFilter(cutoff=cutoff, causal=not zero_phase))
+    r = convert(list(inputs), name, version, registry, options)
+    click.echo(f"wrote {r.path}: {r.episodes} episodes")
+    for config, splits in sorted(r.frames.items()):
+        click.echo(f"  {config}: " + ", ".join(f"{s} {n} frames" for s, n in splits.items()))
+    lost = {k: v for k, v in r.dropped.items() if v}
+    click.echo(f"  dropped: {lost}" if lost else "  dropped: nothing")
+
+
 if __name__ == "__main__":
     main()

@@ -57,6 +57,11 @@ class ArmIK:
         r, p = self.kin.forward(q)
         return r @ self._r_ff, p + r @ self._p_ff
 
+    def forward_batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """forward() for many configurations: q (k, n) -> (R (k, 3, 3), p (k, 3))."""
+        r, p = self.kin.forward_batch(q)
+        return r @ self._r_ff, p + r @ self._p_ff
+
     def branch_of(self, q: np.ndarray) -> Branch:
         return self.kin.branch_of(q)
 

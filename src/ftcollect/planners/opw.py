@@ -116,6 +116,19 @@ class OPWKinematics:
         rot = _rz(t[0]) @ _ry(t[1] + t[2]) @ _rz(t[3]) @ _ry(t[4]) @ _rz(t[5])
         return rot, self.wrist_centre(q) + self.p.c4 * rot[:, 2]
 
+    def forward_batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """forward() for many configurations: q (k, 6) -> (R (k, 3, 3), p (k, 3))."""
+        p = self.p
+        t = (np.asarray(q, dtype=float) + self._offsets) * self._signs
+        rot = _rz_batch(t[:, 0]) @ _ry_batch(t[:, 1] + t[:, 2]) @ _rz_batch(t[:, 3]) @ _ry_batch(t[:, 4]) \
+            @ _rz_batch(t[:, 5])
+        psi = t[:, 1] + t[:, 2] + self._psi3
+        r = p.a1 + p.c2 * np.sin(t[:, 1]) + self._k * np.sin(psi)
+        z = p.c1 + p.c2 * np.cos(t[:, 1]) + self._k * np.cos(psi)
+        c, s = np.cos(t[:, 0]), np.sin(t[:, 0])
+        wc = np.column_stack([r * c - p.b * s, r * s + p.b * c, z])
+        return rot, wc + p.c4 * rot[:, :, 2]
+
     def branch_of(self, q: np.ndarray) -> Branch:
         """The branch a configuration lies on, from its geometry: where the wrist centre is
         relative to joint 1, whether the elbow is above the shoulder-wrist line, the sign of
@@ -200,3 +213,17 @@ def _rz(a: float) -> np.ndarray:
 def _ry(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rz_batch(a: np.ndarray) -> np.ndarray:
+    out = np.zeros((len(a), 3, 3))
+    c, s = np.cos(a), np.sin(a)
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1], out[:, 2, 2] = c, -s, s, c, 1.0
+    return out
+
+
+def _ry_batch(a: np.ndarray) -> np.ndarray:
+    out = np.zeros((len(a), 3, 3))
+    c, s = np.cos(a), np.sin(a)
+    out[:, 0, 0], out[:, 0, 2], out[:, 2, 0], out[:, 2, 2], out[:, 1, 1] = c, s, -s, c, 1.0
+    return out

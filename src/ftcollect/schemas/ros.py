@@ -65,8 +65,11 @@ class FixedLayout:
         store = typestore()
         self.msgtype = msgtype
         template = bytes(store.serialize_cdr(reference, msgtype))
+        self.template = template
         self._stamp_offset = self._locate_stamp(store, reference, stamp_field)
         self._arrays = [self._locate_array(store, reference, f) for f in fields]
+        self.stamp_offset = self._stamp_offset                  # byte offsets in the payload
+        self.array_offsets = tuple(self._arrays)                # ((offset, count), ...)
         # the fixed bytes between the varying parts, in order: pack() joins them
         cuts = sorted([(self._stamp_offset, 8)] + [(o, 8 * n) for o, n in self._arrays])
         pieces, pos = [], 0

@@ -1,0 +1,223 @@
+"""Read ftcollect MCAP logs into arrays, topic by topic.
+
+Fast path: the chunks are decompressed one by one and, for each channel, the message
+index gives every message's offset in the chunk; when all payloads of a topic have one
+byte layout (same length, and the same bytes outside the stamp and the float arrays as a
+reference message decoded once), the floats are read for the whole topic with numpy from
+those fixed offsets. Otherwise each message is deserialized with rosbags. Both paths give
+identical arrays (tested).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zstandard
+from mcap.exceptions import McapError
+from mcap.reader import make_reader
+
+from ftcollect.errors import FtcollectError
+from ftcollect.schemas import METADATA_NAME, FixedLayout, typestore
+
+
+class ReadError(FtcollectError):
+    """A log cannot be read as an ftcollect log."""
+
+
+# per topic: the float fields to read, in order, and how many values each has
+FIELDS: dict[str, tuple[tuple[str, int], ...]] = {
+    "/joint_states": (("position", 6), ("effort", 6)),
+    "/ft_sensor/wrench": (("wrench.force", 3), ("wrench.torque", 3)),
+    "/sim/external_wrench": (("wrench.force", 3), ("wrench.torque", 3)),
+    "/reference/wrench": (("wrench.force", 3), ("wrench.torque", 3)),
+    "/joint_command": (("position", 6), ("velocity", 6)),
+}
+
+
+@dataclass
+class TopicData:
+    time: np.ndarray          # (k,) int64 ns, log time
+    values: np.ndarray        # (k, m) float64, the FIELDS in order
+    fast: bool                # read by the fixed-layout path
+
+
+@dataclass
+class LogData:
+    path: Path
+    metadata: dict
+    joint_names: tuple[str, ...]
+    topics: dict[str, TopicData] = field(default_factory=dict)
+
+
+def _values(msg, name: str, n: int) -> list[float]:
+    for part in name.split("."):
+        msg = getattr(msg, part)
+    if hasattr(msg, "x"):
+        return [msg.x, msg.y, msg.z]
+    arr = np.asarray(msg, dtype=float)
+    if arr.shape != (n,):
+        raise ReadError(f"field {name} has {arr.size} values, expected {n}")
+    return arr.tolist()
+
+
+def read_log(path: str | Path, *, fast: bool = True) -> LogData:
+    """All topics of FIELDS in one ftcollect log (fast=False: rosbags message by message)."""
+    p = Path(path)
+    store = typestore()
+    try:
+        f = open(p, "rb")
+    except OSError as exc:
+        raise ReadError(f"cannot read {p}: {exc.strerror}") from exc
+    with f:
+        try:
+            reader = make_reader(f)
+            summary = reader.get_summary()
+            meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        except (McapError, ValueError, struct.error) as exc:
+            raise ReadError(f"{p} is not a complete MCAP ({exc}); run `ftcollect recover {p}` first") from exc
+        if summary is None:
+            raise ReadError(f"{p} has no summary section; run `ftcollect recover {p}` first")
+        raw = meta.get(METADATA_NAME)
+        if raw is None:
+            raise ReadError(f"{p} has no '{METADATA_NAME}' metadata record: not an ftcollect log "
+                            "(foreign bags need a topic mapping)")
+        metadata = {k: _json(v) for k, v in raw.items()}
+        by_topic = {c.topic: (cid, c) for cid, c in summary.channels.items()}
+        wanted = {t: by_topic[t] for t in FIELDS if t in by_topic}
+        if "/joint_states" not in wanted:
+            raise ReadError(f"{p} has no /joint_states; topics: {', '.join(sorted(by_topic))}")
+        log = LogData(path=p, metadata=metadata, joint_names=())
+        schema_names = {sid: s.name for sid, s in summary.schemas.items()}
+        if fast:
+            payloads = _payloads_by_chunk(f, summary, {cid for cid, _ in wanted.values()})
+        for topic, (cid, channel) in wanted.items():
+            msgtype = schema_names[channel.schema_id]
+            blobs: Any
+            if fast:
+                times, blobs = payloads.get(cid, (np.zeros(0, np.int64), []))
+                data = _decode_fixed(store, msgtype, topic, times, blobs)
+                if data is None:
+                    data = _decode_each(store, msgtype, topic, times, blobs)
+            else:
+                f.seek(0)
+                msgs = [(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(topics=[topic])]
+                data = _decode_each(store, msgtype, topic, np.array([t for t, _ in msgs], np.int64),
+                                    [b for _, b in msgs])
+            log.topics[topic] = data
+            if topic == "/joint_states":
+                if len(data.time) == 0:
+                    raise ReadError(f"{p} has no joint states (an empty log)")
+                first: Any = blobs[0] if fast else msgs[0][1]
+                js0: Any = store.deserialize_cdr(bytes(first), "sensor_msgs/msg/JointState")
+                log.joint_names = tuple(js0.name)
+    return log
+
+
+def _json(text: str):
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, TypeError):
+        return text
+
+
+def _payloads_by_chunk(f, summary, channels: set[int]) -> dict[int, tuple[np.ndarray, object]]:
+    """Per channel: (log times, payloads) from the chunks via their message indexes. The
+    payloads are one (k, size) uint8 matrix when every message of the channel has one size
+    (gathered with numpy, no per-message Python), else a list of bytes."""
+    times: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
+    parts: dict[int, list[np.ndarray | list[bytes]]] = {cid: [] for cid in channels}
+    dctx = zstandard.ZstdDecompressor()
+    for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        f.seek(ci.chunk_start_offset)
+        head = f.read(9)
+        if len(head) < 9 or head[0] != 0x06:
+            raise ReadError("a chunk index points at no chunk; the file is damaged: run ftcollect recover")
+        content = f.read(struct.unpack("<Q", head[1:9])[0])
+        usize = struct.unpack_from("<Q", content, 16)[0]
+        clen = struct.unpack_from("<I", content, 28)[0]
+        compression = content[32:32 + clen].decode()
+        pos = 32 + clen
+        rlen = struct.unpack_from("<Q", content, pos)[0]
+        records = content[pos + 8: pos + 8 + rlen]
+        if compression == "zstd":
+            records = dctx.decompress(records, max_output_size=usize)
+        elif compression:
+            raise ReadError(f"chunk compression {compression!r} is not supported by the fast path")
+        rec = np.frombuffer(records, dtype=np.uint8)
+        for cid, offset in ci.message_index_offsets.items():
+            if cid not in channels:
+                continue
+            f.seek(offset)
+            h = f.read(9)
+            body = f.read(struct.unpack("<Q", h[1:9])[0])
+            n = struct.unpack_from("<I", body, 2)[0] // 16
+            entries = np.frombuffer(body, dtype="<u8", count=2 * n, offset=6).reshape(n, 2)
+            offs = entries[:, 1].astype(np.int64)
+            # message record: opcode(1) length(8) channel(2) sequence(4) log(8) publish(8) data
+            lengths = np.ascontiguousarray(rec[offs[:, None] + 1 + np.arange(8)]).view("<u8").ravel()
+            times[cid].append(entries[:, 0].astype(np.int64))
+            if n and np.all(lengths == lengths[0]):
+                size = int(lengths[0]) - 22
+                parts[cid].append(rec[offs[:, None] + 31 + np.arange(size)])
+            else:
+                parts[cid].append([records[o + 31: o + 9 + int(ln)] for o, ln in zip(offs, lengths)])
+    out: dict[int, tuple[np.ndarray, object]] = {}
+    for cid in channels:
+        t = np.concatenate(times[cid]) if times[cid] else np.zeros(0, np.int64)
+        pieces = parts[cid]
+        arrays = [x for x in pieces if isinstance(x, np.ndarray)]
+        if pieces and len(arrays) == len(pieces) and len({x.shape[1] for x in arrays}) == 1:
+            out[cid] = (t, np.vstack(arrays))
+        else:
+            out[cid] = (t, [bytes(r) for x in pieces for r in (x if isinstance(x, list) else list(x))])
+    return out
+
+
+STAMP_FIELD = {"sensor_msgs/msg/JointState": "header.stamp", "geometry_msgs/msg/WrenchStamped": "header.stamp",
+               "ftcollect_msgs/msg/JointCommand": "stamp"}
+
+
+def _decode_fixed(store, msgtype: str, topic: str, times: np.ndarray, blobs) -> TopicData | None:
+    """All payloads at once when they share one layout; None when they do not."""
+    width = sum(n for _, n in FIELDS[topic])
+    if len(blobs) == 0:
+        return TopicData(time=times, values=np.zeros((0, width)), fast=True)
+    if not isinstance(blobs, np.ndarray) or msgtype not in STAMP_FIELD:
+        return None
+    size = blobs.shape[1]
+    ref = store.deserialize_cdr(bytes(blobs[0]), msgtype)
+    try:
+        layout = FixedLayout(msgtype, ref, tuple(name for name, _ in FIELDS[topic]), STAMP_FIELD[msgtype])
+    except (ValueError, AttributeError):
+        return None
+    if len(layout.template) != size:
+        return None
+    data = blobs
+    varying = np.zeros(size, dtype=bool)
+    varying[layout.stamp_offset: layout.stamp_offset + 8] = True
+    for (off, n), (_, want) in zip(layout.array_offsets, FIELDS[topic]):
+        if n != want:
+            return None
+        varying[off: off + 8 * n] = True
+    # every byte outside the stamp and the floats equals the reference: one layout for all
+    static = ~varying
+    if not np.array_equal(data[:, static], np.broadcast_to(data[0, static], (len(blobs), int(static.sum())))):
+        return None
+    cols = [np.ascontiguousarray(data[:, o: o + 8 * n]).view("<f8").reshape(len(blobs), n)
+            for o, n in layout.array_offsets]
+    return TopicData(time=times, values=np.hstack(cols).astype(np.float64), fast=True)
+
+
+def _decode_each(store, msgtype: str, topic: str, times: np.ndarray, blobs) -> TopicData:
+    fields = FIELDS[topic]
+    rows = []
+    for b in blobs:
+        m = store.deserialize_cdr(bytes(b), msgtype)
+        rows.append([v for name, n in fields for v in _values(m, name, n)])
+    values = np.array(rows, dtype=np.float64).reshape(len(blobs), sum(n for _, n in fields))
+    return TopicData(time=times, values=values, fast=False)

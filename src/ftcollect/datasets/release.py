@@ -1,0 +1,289 @@
+"""`ftcollect convert`: logs -> a versioned Parquet release, split by episode.
+
+Layout (DESIGN.md, "Releases"):
+
+    <registry>/<name>/<version>/
+      README.md        dataset card; HF `configs:` YAML, one config per recipe x IK class
+      manifest.json    format version, sources with sha256, frame counts, drops and repairs
+                       with reasons, converter parameters, tool version
+      stats.json       per column and split: count, mean, std, min, max
+      data/<config>/<split>-00000-of-00001.parquet
+
+Everything is written into a hidden temporary directory beside the version and renamed
+into place at the end, so an interrupted convert leaves no half release; an existing
+version is never overwritten. Splits take whole episodes, assigned from a hash of the
+episode id, so re-running gives the same splits and byte-identical Parquet.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import shutil
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ftcollect import __version__
+from ftcollect.datasets.mcap_logs import LogData, read_log
+from ftcollect.datasets.signals import DerivativeFilter, Differentiator
+from ftcollect.errors import FtcollectError
+from ftcollect.planners.ik import ArmIK
+from ftcollect.robots.model import RobotModel
+from ftcollect.robots.scene import SceneConfig
+from ftcollect.robots.tool import ToolInfo
+from ftcollect.schemas.frames import (CURRENT, FLOAT_COLUMNS, FRAME_FORMAT_VERSION, Q, QD, QDD, SCHEMA,
+                                      TRUE_WRENCH, WRENCH)
+
+SPLITS = ("train", "validation", "test")
+_SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
+
+
+class ReleaseError(FtcollectError):
+    """A release cannot be written or read."""
+
+
+@dataclass(frozen=True)
+class ConvertOptions:
+    split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    derivative: DerivativeFilter = field(default_factory=DerivativeFilter)
+
+
+@dataclass
+class Episode:
+    id: str
+    recipe: str
+    ik_class: int
+    table: pa.Table
+    source: dict
+    dropped: dict[str, int]
+
+
+@dataclass(frozen=True)
+class ReleaseSummary:
+    path: Path
+    frames: dict[str, dict[str, int]]      # config -> split -> frames
+    episodes: int
+    dropped: dict[str, int]
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _model_for(log: LogData, cache: dict) -> tuple[ArmIK, ToolInfo]:
+    meta = log.metadata
+    tool_meta = meta.get("tool") or {}
+    key = (meta.get("robot", "vs060"), tool_meta.get("name"))
+    if key not in cache:
+        model = RobotModel.load(SceneConfig(robot=key[0], tool=key[1]))
+        cache[key] = ArmIK(model, "ft_frame")
+    ik = cache[key]
+    tool = ToolInfo(name=tool_meta.get("name"), mass=float(tool_meta.get("mass", 0.0)),
+                    com=np.asarray(tool_meta.get("com", [0, 0, 0]), dtype=float),
+                    tip=np.asarray(tool_meta.get("tip", [0, 0, 0]), dtype=float))
+    return ik, tool
+
+
+def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episode:
+    """One log -> one episode table (derived signals, compensated F/T)."""
+    log = read_log(path)
+    meta = log.metadata
+    dropped: dict[str, int] = defaultdict(int)
+    js = log.topics["/joint_states"]
+    t = js.time
+    q, current = js.values[:, :6], js.values[:, 6:12]
+    keep = np.isfinite(js.values).all(axis=1)
+    ft = log.topics.get("/ft_sensor/wrench")
+    truth = log.topics.get("/sim/external_wrench")
+    for name, topic in (("ft", ft), ("truth", truth)):
+        if topic is not None and not np.array_equal(topic.time, t):
+            raise ReleaseError(f"{path}: {name} stamps differ from the joint states'; this log needs "
+                               "resampling, which the converter does not do for ftcollect logs yet")
+    if ft is None:
+        raise ReleaseError(f"{path} has no /ft_sensor/wrench: nothing to label frames with")
+    keep &= np.isfinite(ft.values).all(axis=1)
+    dropped["non-finite sample"] += int((~keep).sum())
+    if np.any(np.diff(t) <= 0):
+        raise ReleaseError(f"{path}: joint-state stamps are not increasing")
+    period = float(meta.get("control_period", np.median(np.diff(t)) / 1e9))
+    q, current, t = q[keep], current[keep], t[keep]
+    wrench_raw = ft.values[keep]
+    true_w = truth.values[keep] if truth is not None else None
+    qd, qdd = Differentiator(period, 6, options.derivative).batch(q)
+    ik, tool = _model_for(log, cache)
+    rot, _ = ik.forward_batch(q)
+    wrench = tool.compensate(wrench_raw, rot)
+    episode_id = path.name.removesuffix(".mcap")
+    recipe = str(meta.get("recipe", "unknown"))
+    ik_class = int(meta.get("ik_class", 0))
+    n = len(t)
+    cols: dict[str, object] = {
+        "episode": pa.array([episode_id] * n, pa.string()),
+        "frame": pa.array(np.arange(n, dtype=np.int32)),
+        "time": pa.array((t - t[0]) / 1e9 if n else t.astype(float)),
+        "recipe": pa.array([recipe] * n, pa.string()),
+        "ik_class": pa.array(np.full(n, ik_class, dtype=np.int16)),
+    }
+    for names, values in ((Q, q), (QD, qd), (QDD, qdd), (CURRENT, current), (WRENCH, wrench)):
+        for k, c in enumerate(names):
+            cols[c] = pa.array(np.ascontiguousarray(values[:, k]))
+    for k, c in enumerate(TRUE_WRENCH):
+        cols[c] = pa.array(np.ascontiguousarray(true_w[:, k])) if true_w is not None else pa.nulls(n, pa.float64())
+    table = pa.table(cols, schema=SCHEMA)
+    source = {"file": path.name, "sha256": _sha256(path), "frames": n, "episode": episode_id,
+              "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
+    return Episode(episode_id, recipe, ik_class, table, source, dict(dropped))
+
+
+def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float]) -> dict[str, str]:
+    """Whole episodes to splits, from a hash of their ids: the same ids give the same
+    splits; with three or more episodes every split gets at least one."""
+    if len(fractions) != 3 or any(f < 0 for f in fractions) or abs(sum(fractions) - 1) > 1e-6:
+        raise ReleaseError(f"--split must be three fractions adding to 1, got {fractions}")
+    order = sorted(episode_ids, key=lambda e: hashlib.sha256(e.encode()).hexdigest())
+    n = len(order)
+    counts = [int(np.floor(f * n)) for f in fractions]
+    for k in np.argsort([-(f * n - c) for f, c in zip(fractions, counts)]):
+        if sum(counts) < n:
+            counts[k] += 1
+    if n >= 3:
+        for k in range(3):
+            if counts[k] == 0 and fractions[k] > 0:
+                donor = int(np.argmax(counts))
+                counts[donor] -= 1
+                counts[k] += 1
+    out, i = {}, 0
+    for split, c in zip(SPLITS, counts):
+        for e in order[i:i + c]:
+            out[e] = split
+        i += c
+    return out
+
+
+def _stats(table: pa.Table) -> dict:
+    out = {}
+    for c in FLOAT_COLUMNS:
+        col = table.column(c).to_numpy(zero_copy_only=False).astype(float)
+        col = col[np.isfinite(col)]
+        out[c] = ({"count": int(col.size), "mean": float(col.mean()), "std": float(col.std()),
+                   "min": float(col.min()), "max": float(col.max())} if col.size else {"count": 0})
+    return out
+
+
+def _card(name: str, version: str, configs: dict[str, dict[str, int]]) -> str:
+    lines = ["---", f"pretty_name: {name}", "license: other", "task_categories:", "- robotics",
+             "tags:", "- robotics", "- force-torque", "- sensorless-force-estimation", "- ftcollect",
+             f"size_categories:", f"- {_size_category(sum(sum(s.values()) for s in configs.values()))}",
+             "configs:"]
+    for k, (config, splits) in enumerate(sorted(configs.items())):
+        lines.append(f"- config_name: {config}")
+        lines.append("  data_files:")
+        for split in SPLITS:
+            if split in splits:
+                lines.append(f"  - split: {split}")
+                lines.append(f"    path: data/{config}/{split}-*.parquet")
+        if k == 0:
+            lines.append("  default: true")
+    lines.append("---")
+    lines += ["", f"# {name} {version}", "",
+              "Frames of joint states, motor currents and wrist F/T readings from ftcollect, one row "
+              "per control period. Wrenches are in the F/T sensor frame with the tool's weight removed; "
+              "`true_*` is the simulator's ground truth (empty for real robots). Units: rad, rad/s, "
+              "rad/s^2, A, N, Nm. Splits hold whole episodes.", "",
+              "| config | " + " | ".join(SPLITS) + " |", "|---|" + "---|" * len(SPLITS)]
+    for config, splits in sorted(configs.items()):
+        lines.append(f"| {config} | " + " | ".join(str(splits.get(s, 0)) for s in SPLITS) + " |")
+    lines += ["", f"Frame format {FRAME_FORMAT_VERSION}; see manifest.json for sources and parameters.", ""]
+    return "\n".join(lines)
+
+
+def _size_category(n: int) -> str:
+    for limit, label in ((1_000, "n<1K"), (10_000, "1K<n<10K"), (100_000, "10K<n<100K"),
+                         (1_000_000, "100K<n<1M"), (10_000_000, "1M<n<10M")):
+        if n < limit:
+            return label
+    return "10M<n<100M"
+
+
+def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
+            options: ConvertOptions = ConvertOptions()) -> ReleaseSummary:
+    """Convert ftcollect logs (files or directories of *.mcap) into a release."""
+    if not _SEMVER.match(version):
+        raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
+    if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
+        raise ReleaseError(f"release name {name!r}: use letters, digits, '_', '-', '.'")
+    files: list[Path] = []
+    for item in map(Path, inputs):
+        if item.is_dir():
+            files += sorted(item.glob("*.mcap"))
+        elif item.is_file():
+            files.append(item)
+        else:
+            raise ReleaseError(f"input {item} does not exist")
+    if not files:
+        raise ReleaseError("no .mcap logs in the inputs")
+    final = Path(registry) / name / version
+    if final.exists():
+        raise ReleaseError(f"{final} exists; a published version never changes: bump --version")
+    cache: dict = {}
+    episodes = [episode_from_log(f, options, cache) for f in files]
+    ids = [e.id for e in episodes]
+    if len(set(ids)) != len(ids):
+        raise ReleaseError("two inputs have the same episode id (file name); rename one")
+    by_config: dict[str, list[Episode]] = defaultdict(list)
+    for e in episodes:
+        by_config[f"{e.recipe}_ik{e.ik_class}"].append(e)
+    tmp = final.parent / f".{version}.tmp-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    frames: dict[str, dict[str, int]] = {}
+    stats: dict = {}
+    dropped: dict[str, int] = defaultdict(int)
+    for e in episodes:
+        for k, v in e.dropped.items():
+            dropped[k] += v
+    members: dict[str, dict[str, list[str]]] = {}
+    try:
+        for config, eps in sorted(by_config.items()):
+            split_of = assign_splits([e.id for e in eps], options.split)
+            members[config] = {s: sorted(e for e, sp in split_of.items() if sp == s) for s in SPLITS}
+            frames[config], stats[config] = {}, {}
+            for split in SPLITS:
+                chosen = sorted((e for e in eps if split_of[e.id] == split), key=lambda e: e.id)
+                if not chosen:
+                    continue
+                table = pa.concat_tables([e.table for e in chosen])
+                out = tmp / "data" / config / f"{split}-00000-of-00001.parquet"
+                out.parent.mkdir(parents=True, exist_ok=True)
+                pq.write_table(table, out, compression="zstd", row_group_size=100_000)
+                frames[config][split] = table.num_rows
+                stats[config][split] = _stats(table)
+        manifest = {
+            "format_version": FRAME_FORMAT_VERSION, "name": name, "version": version,
+            "ftcollect_version": __version__,
+            "sources": [e.source for e in sorted(episodes, key=lambda e: e.id)],
+            "splits": members,
+            "frames": frames, "dropped": dict(sorted(dropped.items())), "repaired": {},
+            "converter": {"split": list(options.split), "derivative": options.derivative.as_dict(),
+                          "gravity_compensation": "tool metadata of each log", "bias_removal": None,
+                          "resampling": None},
+        }
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
+        (tmp / "README.md").write_text(_card(name, version, frames))
+        os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return ReleaseSummary(path=final, frames=frames, episodes=len(episodes), dropped=dict(dropped))

@@ -1,0 +1,75 @@
+"""Joint velocities and accelerations from measured positions, offline and online alike.
+
+A real controller reports positions only; q̇ and q̈ are derived as in the paper: finite
+differences, each smoothed by a 3rd-order Butterworth low-pass. `Differentiator` is the one
+implementation: `batch()` for a whole recording (convert) and `step()` for one sample at a
+time (the runtime estimator) give the same numbers (a test holds them equal), so training
+data and deployment agree. Causal by default (what runs online); zero-phase by choice for
+offline analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.signal import butter, sosfilt, sosfilt_zi, sosfiltfilt
+
+
+@dataclass(frozen=True)
+class DerivativeFilter:
+    cutoff: float = 10.0        # Hz, of the Butterworth low-pass
+    order: int = 3
+    causal: bool = True         # False: zero-phase (forward-backward), offline only
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class Differentiator:
+    """q (n, dof) rad sampled every dt s -> (q̇, q̈); see the module docstring."""
+
+    def __init__(self, dt: float, dof: int, config: DerivativeFilter = DerivativeFilter()) -> None:
+        if not 0.0 < config.cutoff < 0.5 / dt:
+            raise ValueError(f"cutoff {config.cutoff} Hz must be between 0 and the Nyquist "
+                             f"frequency {0.5 / dt:g} Hz")
+        self.dt = dt
+        self.config = config
+        self._sos = butter(config.order, config.cutoff, btype="low", fs=1.0 / dt, output="sos")
+        self._zi_unit = sosfilt_zi(self._sos)              # steady state for a unit input
+        self.reset(dof)
+
+    def reset(self, dof: int) -> None:
+        self._dof = dof
+        self._prev_q: np.ndarray | None = None
+        self._prev_v = np.zeros(dof)
+        # the filters start at rest (zero velocity, zero acceleration)
+        self._zv = np.zeros((self._sos.shape[0], 2, dof))
+        self._za = np.zeros((self._sos.shape[0], 2, dof))
+
+    def batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q̇, q̈), each (n, dof), from positions (n, dof) starting at rest."""
+        q = np.asarray(q, dtype=float)
+        v_raw = np.vstack([np.zeros((1, q.shape[1])), np.diff(q, axis=0)]) / self.dt
+        if self.config.causal:
+            v = sosfilt(self._sos, v_raw, axis=0, zi=np.zeros((self._sos.shape[0], 2, q.shape[1])))[0]
+            a_raw = np.vstack([v[:1] * 0.0, np.diff(v, axis=0)]) / self.dt
+            a = sosfilt(self._sos, a_raw, axis=0, zi=np.zeros((self._sos.shape[0], 2, q.shape[1])))[0]
+            return v, a
+        v = sosfiltfilt(self._sos, v_raw, axis=0)
+        a = sosfiltfilt(self._sos, np.vstack([v[:1] * 0.0, np.diff(v, axis=0)]) / self.dt, axis=0)
+        return v, a
+
+    def step(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One new sample (dof,) -> (q̇, q̈) for it; causal only."""
+        if not self.config.causal:
+            raise ValueError("a zero-phase filter needs the whole recording; use batch()")
+        q = np.asarray(q, dtype=float)
+        v_raw = np.zeros(self._dof) if self._prev_q is None else (q - self._prev_q) / self.dt
+        self._prev_q = q
+        v, self._zv = sosfilt(self._sos, v_raw[None, :], axis=0, zi=self._zv)
+        v = v[0]
+        a_raw = (v - self._prev_v) / self.dt if self._prev_q is not None else np.zeros(self._dof)
+        self._prev_v = v
+        a, self._za = sosfilt(self._sos, a_raw[None, :], axis=0, zi=self._za)
+        return v, a[0]

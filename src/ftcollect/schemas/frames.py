@@ -1,0 +1,33 @@
+"""The Parquet frame schema of releases, and its version.
+
+One row per frame at the output rate. Angles rad, velocities rad/s, accelerations rad/s^2,
+currents A, forces N, torques Nm; wrenches in the F/T sensor frame. The F/T columns are
+the reading with the tool's weight removed (and the bias, when the converter removed it);
+true_* is the simulator's ground truth, null for real robots.
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+FRAME_FORMAT_VERSION = "1.0.0"
+DOF = 6
+AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
+
+Q = tuple(f"q{j}" for j in range(1, DOF + 1))
+QD = tuple(f"qd{j}" for j in range(1, DOF + 1))
+QDD = tuple(f"qdd{j}" for j in range(1, DOF + 1))
+CURRENT = tuple(f"i{j}" for j in range(1, DOF + 1))
+WRENCH = AXES
+TRUE_WRENCH = tuple(f"true_{a}" for a in AXES)
+FLOAT_COLUMNS = Q + QD + QDD + CURRENT + WRENCH + TRUE_WRENCH
+
+SCHEMA = pa.schema(
+    [pa.field("episode", pa.string(), nullable=False),
+     pa.field("frame", pa.int32(), nullable=False),
+     pa.field("time", pa.float64(), nullable=False),       # s since the episode's first frame
+     pa.field("recipe", pa.string(), nullable=False),
+     pa.field("ik_class", pa.int16(), nullable=False)]
+    + [pa.field(c, pa.float64(), nullable=c in TRUE_WRENCH) for c in FLOAT_COLUMNS],
+    metadata={"ftcollect_frame_format": FRAME_FORMAT_VERSION},
+)

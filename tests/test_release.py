@@ -1,0 +1,143 @@
+"""Logs -> release -> read back: every frame accounted for, values as logged, stable splits."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from ftcollect.cli import main
+from ftcollect.collect.fsds import FsdsConfig, collect_fsds
+from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.datasets.release import ReleaseError, assign_splits, convert
+from ftcollect.datasets.signals import DerivativeFilter, Differentiator
+from ftcollect.robots import RobotModel, SceneConfig
+from ftcollect.schemas.frames import CURRENT, QD, QDD, Q, TRUE_WRENCH, WRENCH
+from ftcollect.sim.backend import sim_backend
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("logs")
+    collect_fsds(FsdsConfig(ik_class=1, frames=2500, episode_frames=500, seed=2), out, sim_backend, workers=1)
+    collect_fsds(FsdsConfig(ik_class=2, frames=1200, episode_frames=400, seed=3), out, sim_backend, workers=1)
+    return out
+
+
+@pytest.fixture(scope="module")
+def release(logs, tmp_path_factory) -> Path:
+    registry = tmp_path_factory.mktemp("registry")
+    result = CliRunner().invoke(main, ["convert", str(logs), "--name", "sim", "--version", "1.0.0",
+                                       "--out", str(registry)])
+    assert result.exit_code == 0, result.output
+    assert "fsds_ik1: train" in result.output
+    return registry / "sim" / "1.0.0"
+
+
+def _frames(release: Path, config: str) -> pd.DataFrame:
+    return pd.concat([pd.read_parquet(p) for p in sorted((release / "data" / config).glob("*.parquet"))])
+
+
+def test_every_frame_is_accounted_for_with_its_logged_values(logs, release):
+    manifest = json.loads((release / "manifest.json").read_text())
+    model = RobotModel.load(SceneConfig(tool="sphere50"))
+    for log_path in sorted(logs.glob("*.mcap")):
+        log = read_log(log_path)
+        config = f"fsds_ik{log.metadata['ik_class']}"
+        df = _frames(release, config)
+        ep = df[df.episode == log_path.name.removesuffix(".mcap")].sort_values("frame")
+        js = log.topics["/joint_states"].values
+        assert len(ep) == len(js)                                    # no frame lost or added
+        np.testing.assert_array_equal(ep[list(Q)].to_numpy(), js[:, :6])
+        np.testing.assert_array_equal(ep[list(CURRENT)].to_numpy(), js[:, 6:])
+        np.testing.assert_array_equal(ep[list(TRUE_WRENCH)].to_numpy(), log.topics["/sim/external_wrench"].values)
+        qd, qdd = Differentiator(0.01, 6, DerivativeFilter()).batch(js[:, :6])
+        np.testing.assert_allclose(ep[list(QD)].to_numpy(), qd, atol=1e-12)
+        np.testing.assert_allclose(ep[list(QDD)].to_numpy(), qdd, atol=1e-9)
+        # F/T: the raw reading minus the tool's weight in the sensor frame (Pinocchio FK)
+        raw = log.topics["/ft_sensor/wrench"].values
+        for k in (0, len(ep) // 2, len(ep) - 1):
+            rot = model.sensor_rotation(js[k, :6])
+            np.testing.assert_allclose(ep[list(WRENCH)].to_numpy()[k], raw[k] - model.tool.gravity_wrench(rot), atol=1e-9)
+        np.testing.assert_allclose(np.diff(ep.time.to_numpy()), 0.01, atol=1e-9)
+    total = sum(n for splits in manifest["frames"].values() for n in splits.values())
+    assert total == 2500 + 1200
+    assert {s["file"] for s in manifest["sources"]} == {p.name for p in logs.glob("*.mcap")}
+    assert all(len(s["sha256"]) == 64 for s in manifest["sources"])
+
+
+def test_fast_and_per_message_decoding_give_identical_arrays(logs):
+    path = sorted(logs.glob("*.mcap"))[0]
+    fast, slow = read_log(path, fast=True), read_log(path, fast=False)
+    assert fast.topics.keys() == slow.topics.keys()
+    for topic in fast.topics:
+        assert fast.topics[topic].fast and not slow.topics[topic].fast
+        np.testing.assert_array_equal(fast.topics[topic].values, slow.topics[topic].values)
+        np.testing.assert_array_equal(fast.topics[topic].time, slow.topics[topic].time)
+    assert fast.joint_names == slow.joint_names == tuple(f"joint{i}" for i in range(1, 7))
+
+
+def test_splits_hold_whole_episodes_and_convert_is_byte_reproducible(logs, release, tmp_path):
+    manifest = json.loads((release / "manifest.json").read_text())
+    for config, splits in manifest["splits"].items():
+        members = [e for s in splits.values() for e in s]
+        assert len(members) == len(set(members))                     # no episode in two splits
+        assert all(splits[s] for s in ("train", "validation", "test"))
+        for split, eps in splits.items():
+            df = pd.read_parquet(release / "data" / config / f"{split}-00000-of-00001.parquet")
+            assert set(df.episode.unique()) == set(eps)
+    again = convert([logs], "sim", "1.0.1", tmp_path)
+    for p in sorted(release.glob("data/*/*.parquet")):
+        assert p.read_bytes() == (again.path / p.relative_to(release)).read_bytes()
+    with pytest.raises(ReleaseError, match="exists; a published version never changes"):
+        convert([logs], "sim", "1.0.1", tmp_path)
+    assert not list(tmp_path.glob("sim/.*tmp*"))                     # no half release left
+
+
+def test_hugging_face_datasets_loads_the_three_splits(release, tmp_path, monkeypatch):
+    monkeypatch.setenv("HF_DATASETS_CACHE", str(tmp_path / "hf"))
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    datasets = pytest.importorskip("datasets")
+    ds = datasets.load_dataset(str(release), "fsds_ik2")
+    assert set(ds) == {"train", "validation", "test"}
+    assert sum(len(ds[s]) for s in ds) == 1200
+    assert ds["train"].features["q1"].dtype == "float64"
+
+
+def test_split_assignment_is_deterministic_and_complete():
+    ids = [f"ep{k}" for k in range(10)]
+    a = assign_splits(ids, (0.8, 0.1, 0.1))
+    assert a == assign_splits(list(reversed(ids)), (0.8, 0.1, 0.1))
+    assert sorted(a.values()).count("train") == 8
+    assert set(assign_splits(ids[:3], (0.8, 0.1, 0.1)).values()) == {"train", "validation", "test"}
+    with pytest.raises(ReleaseError, match="three fractions"):
+        assign_splits(ids, (0.5, 0.5, 0.5))
+
+
+def test_differentiator_online_equals_offline():
+    t = np.arange(800) * 0.01
+    q = np.column_stack([np.sin(0.7 * t * k) for k in range(1, 7)])
+    d = Differentiator(0.01, 6)
+    v, a = d.batch(q)
+    online = Differentiator(0.01, 6)
+    steps = [online.step(row) for row in q]
+    np.testing.assert_array_equal(np.array([s[0] for s in steps]), v)
+    np.testing.assert_array_equal(np.array([s[1] for s in steps]), a)
+    # a causal 10 Hz filter tracks a 0.7 rad/s sine's derivative with a small lag
+    np.testing.assert_allclose(v[300:, 0], 0.7 * np.cos(0.7 * t[300:]), atol=0.05)
+
+
+def test_bad_inputs_say_what_to_do(tmp_path, logs):
+    active = tmp_path / "cut.mcap"
+    data = sorted(logs.glob("*.mcap"))[0].read_bytes()
+    active.write_bytes(data[: len(data) // 2])
+    with pytest.raises(Exception, match="ftcollect recover"):
+        convert([active], "x", "1.0.0", tmp_path / "reg")
+    with pytest.raises(ReleaseError, match="semantic"):
+        convert([logs], "x", "1.0", tmp_path / "reg")
+    with pytest.raises(ReleaseError, match="no .mcap logs"):
+        convert([tmp_path / "reg"], "x", "1.0.0", tmp_path / "reg2") if (tmp_path / "reg").mkdir() is None else None
