@@ -163,7 +163,14 @@ def _payloads_by_chunk(f, summary, channels: set[int]) -> dict[int, tuple[np.nda
             times[cid].append(entries[:, 0].astype(np.int64))
             if n and np.all(lengths == lengths[0]):
                 size = int(lengths[0]) - 22
-                parts[cid].append(rec[offs[:, None] + 31 + np.arange(size)])
+                steps = np.diff(offs)
+                if n > 1 and np.all(steps == steps[0]) and steps[0] >= size:
+                    # evenly spaced records (a fixed frame pattern): one strided view
+                    view = np.lib.stride_tricks.as_strided(rec[int(offs[0]) + 31:], shape=(n, size),
+                                                           strides=(int(steps[0]), 1), writeable=False)
+                    parts[cid].append(np.array(view))
+                else:
+                    parts[cid].append(rec[offs[:, None] + 31 + np.arange(size)])
             else:
                 parts[cid].append([records[o + 31: o + 9 + int(ln)] for o, ln in zip(offs, lengths)])
     out: dict[int, tuple[np.ndarray, object]] = {}
@@ -205,9 +212,10 @@ def _decode_fixed(store, msgtype: str, topic: str, times: np.ndarray, blobs) -> 
             return None
         varying[off: off + 8 * n] = True
     # every byte outside the stamp and the floats equals the reference: one layout for all
-    static = ~varying
-    if not np.array_equal(data[:, static], np.broadcast_to(data[0, static], (len(blobs), int(static.sum())))):
-        return None
+    edges = np.flatnonzero(np.diff(np.concatenate([[True], varying, [True]]).astype(np.int8)))
+    for a, b in zip(edges[::2], edges[1::2]):              # the static byte runs [a, b)
+        if not np.array_equal(data[:, a:b], np.broadcast_to(data[0, a:b], (len(blobs), b - a))):
+            return None
     cols = [np.ascontiguousarray(data[:, o: o + 8 * n]).view("<f8").reshape(len(blobs), n)
             for o, n in layout.array_offsets]
     return TopicData(time=times, values=np.hstack(cols).astype(np.float64), fast=True)

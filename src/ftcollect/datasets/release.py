@@ -61,6 +61,7 @@ class Episode:
     recipe: str
     ik_class: int
     table: pa.Table
+    floats: np.ndarray          # (n, len(FLOAT_COLUMNS)), NaN where a column is null
     source: dict
     dropped: dict[str, int]
 
@@ -81,14 +82,17 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+_KINEMATICS: dict[tuple, ArmIK] = {}     # per (robot, tool): kinematics only, loaded once
+
+
 def _model_for(log: LogData, cache: dict) -> tuple[ArmIK, ToolInfo]:
     meta = log.metadata
     tool_meta = meta.get("tool") or {}
     key = (meta.get("robot", "vs060"), tool_meta.get("name"))
-    if key not in cache:
+    if key not in _KINEMATICS:
         model = RobotModel.load(SceneConfig(robot=key[0], tool=key[1]))
-        cache[key] = ArmIK(model, "ft_frame")
-    ik = cache[key]
+        _KINEMATICS[key] = ArmIK(model, "ft_frame")
+    ik = cache.setdefault(key, _KINEMATICS[key])
     tool = ToolInfo(name=tool_meta.get("name"), mass=float(tool_meta.get("mass", 0.0)),
                     com=np.asarray(tool_meta.get("com", [0, 0, 0]), dtype=float),
                     tip=np.asarray(tool_meta.get("tip", [0, 0, 0]), dtype=float))
@@ -122,8 +126,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     true_w = truth.values[keep] if truth is not None else None
     qd, qdd = Differentiator(period, 6, options.derivative).batch(q)
     ik, tool = _model_for(log, cache)
-    rot, _ = ik.forward_batch(q)
-    wrench = tool.compensate(wrench_raw, rot)
+    wrench = wrench_raw - tool.weight_wrench(ik.gravity_in_frame(q))
     episode_id = path.name.removesuffix(".mcap")
     recipe = str(meta.get("recipe", "unknown"))
     ik_class = int(meta.get("ik_class", 0))
@@ -135,15 +138,17 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
         "recipe": pa.array([recipe] * n, pa.string()),
         "ik_class": pa.array(np.full(n, ik_class, dtype=np.int16)),
     }
-    for names, values in ((Q, q), (QD, qd), (QDD, qdd), (CURRENT, current), (WRENCH, wrench)):
-        for k, c in enumerate(names):
-            cols[c] = pa.array(np.ascontiguousarray(values[:, k]))
-    for k, c in enumerate(TRUE_WRENCH):
-        cols[c] = pa.array(np.ascontiguousarray(true_w[:, k])) if true_w is not None else pa.nulls(n, pa.float64())
+    floats = np.empty((n, len(FLOAT_COLUMNS)))
+    for k, values in enumerate((q, qd, qdd, current, wrench, true_w if true_w is not None else np.full((n, 6), np.nan))):
+        floats[:, 6 * k: 6 * k + 6] = values
+    columns = np.asfortranarray(floats)                    # one contiguous column each
+    for k, c in enumerate(FLOAT_COLUMNS):
+        cols[c] = pa.array(columns[:, k]) if true_w is not None or c not in TRUE_WRENCH \
+            else pa.nulls(n, pa.float64())
     table = pa.table(cols, schema=SCHEMA)
     source = {"file": path.name, "sha256": _sha256(path), "frames": n, "episode": episode_id,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
-    return Episode(episode_id, recipe, ik_class, table, source, dict(dropped))
+    return Episode(episode_id, recipe, ik_class, table, floats, source, dict(dropped))
 
 
 def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float]) -> dict[str, str]:
@@ -171,13 +176,20 @@ def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float])
     return out
 
 
-def _stats(table: pa.Table) -> dict:
+def _stats(floats: np.ndarray) -> dict:
+    """count, mean, std, min, max per float column of (n, columns), ignoring nulls (NaN)."""
+    finite = np.isfinite(floats)
+    count = finite.sum(axis=0)
     out = {}
-    for c in FLOAT_COLUMNS:
-        col = table.column(c).to_numpy(zero_copy_only=False).astype(float)
-        col = col[np.isfinite(col)]
-        out[c] = ({"count": int(col.size), "mean": float(col.mean()), "std": float(col.std()),
-                   "min": float(col.min()), "max": float(col.max())} if col.size else {"count": 0})
+    with np.errstate(invalid="ignore", divide="ignore"):
+        x = np.where(finite, floats, 0.0)
+        mean = x.sum(axis=0) / count
+        std = np.sqrt(np.where(finite, (floats - mean) ** 2, 0.0).sum(axis=0) / count)
+        lo = np.where(finite, floats, np.inf).min(axis=0)
+        hi = np.where(finite, floats, -np.inf).max(axis=0)
+    for k, c in enumerate(FLOAT_COLUMNS):
+        out[c] = ({"count": int(count[k]), "mean": float(mean[k]), "std": float(std[k]),
+                   "min": float(lo[k]), "max": float(hi[k])} if count[k] else {"count": 0})
     return out
 
 
@@ -266,9 +278,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                 table = pa.concat_tables([e.table for e in chosen])
                 out = tmp / "data" / config / f"{split}-00000-of-00001.parquet"
                 out.parent.mkdir(parents=True, exist_ok=True)
-                pq.write_table(table, out, compression="zstd", row_group_size=100_000)
+                pq.write_table(table, out, compression="zstd", compression_level=1,
+                               use_dictionary=["episode", "recipe"], row_group_size=100_000)
                 frames[config][split] = table.num_rows
-                stats[config][split] = _stats(table)
+                stats[config][split] = _stats(np.vstack([e.floats for e in chosen]))
         manifest = {
             "format_version": FRAME_FORMAT_VERSION, "name": name, "version": version,
             "ftcollect_version": __version__,

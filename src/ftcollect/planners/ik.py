@@ -62,6 +62,10 @@ class ArmIK:
         r, p = self.kin.forward_batch(q)
         return r @ self._r_ff, p + r @ self._p_ff
 
+    def gravity_in_frame(self, q: np.ndarray, gravity: float = 9.81) -> np.ndarray:
+        """(k, 3) m/s^2: gravity (-g along the base z axis) in the frame's axes at each q."""
+        return -gravity * (self.kin.z_row_batch(q) @ self._r_ff)
+
     def branch_of(self, q: np.ndarray) -> Branch:
         return self.kin.branch_of(q)
 

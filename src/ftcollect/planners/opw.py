@@ -129,6 +129,19 @@ class OPWKinematics:
         wc = np.column_stack([r * c - p.b * s, r * s + p.b * c, z])
         return rot, wc + p.c4 * rot[:, :, 2]
 
+    def z_row_batch(self, q: np.ndarray) -> np.ndarray:
+        """(k, 3): the bottom row of the flange rotation R at each q, i.e. the base z axis in
+        flange coordinates (what the weight of a tool needs), without building R."""
+        t = (np.asarray(q, dtype=float) + self._offsets) * self._signs
+        s23, c23 = np.sin(t[:, 1] + t[:, 2]), np.cos(t[:, 1] + t[:, 2])
+        c4, s4, c5, s5, c6, s6 = (np.cos(t[:, 3]), np.sin(t[:, 3]), np.cos(t[:, 4]), np.sin(t[:, 4]),
+                                  np.cos(t[:, 5]), np.sin(t[:, 5]))
+        # e_z^T Rz(t1) Ry(t23) = (-s23, 0, c23); then Rz(t4), Ry(t5), Rz(t6)
+        x, y, z = -s23 * c4, s23 * s4, c23
+        x, z = x * c5 - z * s5, x * s5 + z * c5
+        x, y = x * c6 + y * s6, -x * s6 + y * c6
+        return np.column_stack([x, y, z])
+
     def branch_of(self, q: np.ndarray) -> Branch:
         """The branch a configuration lies on, from its geometry: where the wrist centre is
         relative to joint 1, whether the elbow is above the shoulder-wrist line, the sign of

@@ -32,6 +32,11 @@ class ToolInfo:
         force = self.mass * np.einsum("...ji,j->...i", np.asarray(rotation), np.asarray(gravity))
         return np.concatenate([force, np.cross(self.com, force)], axis=-1)
 
+    def weight_wrench(self, gravity_sensor: np.ndarray) -> np.ndarray:
+        """(..., 6): gravity_wrench() from gravity already in sensor axes (..., 3) m/s^2."""
+        force = self.mass * np.asarray(gravity_sensor)
+        return np.concatenate([force, np.cross(self.com, force)], axis=-1)
+
     def compensate(self, wrench: np.ndarray, rotation: np.ndarray,
                    bias: np.ndarray | None = None) -> np.ndarray:
         """The external wrench on the tool from a raw reading: minus the tool's weight and,
