@@ -141,3 +141,14 @@ def test_bad_inputs_say_what_to_do(tmp_path, logs):
         convert([logs], "x", "1.0", tmp_path / "reg")
     with pytest.raises(ReleaseError, match="no .mcap logs"):
         convert([tmp_path / "reg"], "x", "1.0.0", tmp_path / "reg2") if (tmp_path / "reg").mkdir() is None else None
+
+
+def test_stats_match_the_parquet_columns(release):
+    stats = json.loads((release / "stats.json").read_text())
+    df = pd.read_parquet(release / "data" / "fsds_ik1" / "train-00000-of-00001.parquet")
+    for column in ("q2", "qd3", "i4", "fz", "true_tx"):
+        s = stats["fsds_ik1"]["train"][column]
+        assert s["count"] == len(df)
+        np.testing.assert_allclose([s["mean"], s["std"], s["min"], s["max"]],
+                                   [df[column].mean(), df[column].std(ddof=0), df[column].min(), df[column].max()],
+                                   rtol=1e-9, atol=1e-12)

@@ -61,7 +61,7 @@ class Episode:
     recipe: str
     ik_class: int
     table: pa.Table
-    floats: np.ndarray          # (n, len(FLOAT_COLUMNS)), NaN where a column is null
+    moments: tuple              # per float column: count, mean, M2, min, max (see _moments)
     source: dict
     dropped: dict[str, int]
 
@@ -148,7 +148,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     table = pa.table(cols, schema=SCHEMA)
     source = {"file": path.name, "sha256": _sha256(path), "frames": n, "episode": episode_id,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
-    return Episode(episode_id, recipe, ik_class, table, floats, source, dict(dropped))
+    return Episode(episode_id, recipe, ik_class, table, _moments(floats), source, dict(dropped))
 
 
 def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float]) -> dict[str, str]:
@@ -176,19 +176,33 @@ def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float])
     return out
 
 
-def _stats(floats: np.ndarray) -> dict:
-    """count, mean, std, min, max per float column of (n, columns), ignoring nulls (NaN)."""
+def _moments(floats: np.ndarray) -> tuple:
+    """Per column of (n, columns), nulls (NaN) left out: count, mean, M2 = sum of squared
+    deviations, min, max; combined across episodes by _combine (Chan et al.)."""
     finite = np.isfinite(floats)
-    count = finite.sum(axis=0)
-    out = {}
+    count = finite.sum(axis=0).astype(float)
     with np.errstate(invalid="ignore", divide="ignore"):
         x = np.where(finite, floats, 0.0)
-        mean = x.sum(axis=0) / count
-        std = np.sqrt(np.where(finite, (floats - mean) ** 2, 0.0).sum(axis=0) / count)
-        lo = np.where(finite, floats, np.inf).min(axis=0)
-        hi = np.where(finite, floats, -np.inf).max(axis=0)
+        mean = np.where(count > 0, x.sum(axis=0) / count, 0.0)
+        m2 = np.where(finite, (floats - mean) ** 2, 0.0).sum(axis=0)
+    lo = np.where(finite, floats, np.inf).min(axis=0)
+    hi = np.where(finite, floats, -np.inf).max(axis=0)
+    return count, mean, m2, lo, hi
+
+
+def _stats(parts: list[tuple]) -> dict:
+    """count, mean, std, min, max per float column over the episodes' moments."""
+    count, mean, m2, lo, hi = (np.array(v, dtype=float) for v in parts[0])
+    for c2, mean2, m22, lo2, hi2 in parts[1:]:
+        total = count + c2
+        with np.errstate(invalid="ignore", divide="ignore"):
+            delta = mean2 - mean
+            mean = np.where(total > 0, mean + delta * c2 / total, 0.0)
+            m2 = m2 + m22 + np.where(total > 0, delta ** 2 * count * c2 / total, 0.0)
+        count, lo, hi = total, np.minimum(lo, lo2), np.maximum(hi, hi2)
+    out = {}
     for k, c in enumerate(FLOAT_COLUMNS):
-        out[c] = ({"count": int(count[k]), "mean": float(mean[k]), "std": float(std[k]),
+        out[c] = ({"count": int(count[k]), "mean": float(mean[k]), "std": float(np.sqrt(m2[k] / count[k])),
                    "min": float(lo[k]), "max": float(hi[k])} if count[k] else {"count": 0})
     return out
 
@@ -281,7 +295,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                 pq.write_table(table, out, compression="zstd", compression_level=1,
                                use_dictionary=["episode", "recipe"], row_group_size=100_000)
                 frames[config][split] = table.num_rows
-                stats[config][split] = _stats(np.vstack([e.floats for e in chosen]))
+                stats[config][split] = _stats([e.moments for e in chosen])
         manifest = {
             "format_version": FRAME_FORMAT_VERSION, "name": name, "version": version,
             "ftcollect_version": __version__,
