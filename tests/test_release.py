@@ -152,3 +152,26 @@ def test_stats_match_the_parquet_columns(release):
         np.testing.assert_allclose([s["mean"], s["std"], s["min"], s["max"]],
                                    [df[column].mean(), df[column].std(ddof=0), df[column].min(), df[column].max()],
                                    rtol=1e-9, atol=1e-12)
+
+
+def test_verify_list_and_publish(release, tmp_path):
+    import shutil
+
+    assert "intact" in CliRunner().invoke(main, ["datasets", "verify", str(release)]).output
+    out = CliRunner().invoke(main, ["publish", str(release), "--to", str(tmp_path / "public")])
+    assert out.exit_code == 0, out.output
+    listing = CliRunner().invoke(main, ["datasets", "list", str(tmp_path / "public")]).output
+    assert "sim 1.0.0" in listing and "fsds_ik1 (2500 frames)" in listing
+    again = CliRunner().invoke(main, ["publish", str(release), "--to", str(tmp_path / "public")])
+    assert again.exit_code != 0 and "never changes" in again.output
+    broken = tmp_path / "broken"
+    shutil.copytree(release, broken)
+    victim = next(broken.glob("data/fsds_ik2/*.parquet"))
+    victim.write_bytes(victim.read_bytes()[:-10] + b"0123456789")
+    (broken / "extra.txt").write_text("x")
+    result = CliRunner().invoke(main, ["datasets", "verify", str(broken)])
+    assert result.exit_code != 0
+    assert "checksum differs" in result.output and "extra.txt: not in the manifest" in result.output
+    refused = CliRunner().invoke(main, ["publish", str(broken), "--to", str(tmp_path / "public2")])
+    assert refused.exit_code != 0 and "does not verify" in refused.output
+    assert not (tmp_path / "public2").exists()

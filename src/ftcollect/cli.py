@@ -217,5 +217,45 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
     click.echo(f"  dropped: {lost}" if lost else "  dropped: nothing")
 
 
+@main.command("publish")
+@click.argument("release", type=click.Path(exists=True, file_okay=False))
+@click.option("--to", "registry", required=True, help="Registry directory (hf://ORG/NAME needs the Hub).")
+def publish_cmd(release: str, registry: str) -> None:
+    """Copy a release into a registry, checksums verified before and after."""
+    from ftcollect.datasets.registry import publish
+
+    click.echo(f"published {publish(release, registry)}")
+
+
+@main.group("datasets")
+def datasets_group() -> None:
+    """List and verify releases."""
+
+
+@datasets_group.command("list")
+@click.argument("registry", type=click.Path(exists=True, file_okay=False))
+def datasets_list(registry: str) -> None:
+    """The releases of a registry, with their configs and frame counts."""
+    from ftcollect.datasets.registry import list_releases
+
+    for r in list_releases(registry):
+        configs = ", ".join(f"{c} ({sum(s.values())} frames)" for c, s in sorted(r.frames.items()))
+        click.echo(f"{r.name} {r.version}  format {r.format_version}  {configs}")
+
+
+@datasets_group.command("verify")
+@click.argument("release", type=click.Path(exists=True, file_okay=False))
+def datasets_verify(release: str) -> None:
+    """Checksums, schema and counts of a release against its manifest."""
+    from ftcollect.datasets.registry import verify
+
+    problems = verify(release)
+    if problems:
+        for p in problems:
+            click.echo(f"  {p}")
+        raise click.ClickException(f"{release}: {len(problems)} problem(s)")
+    click.echo(f"{release}: intact")
+
+
 if __name__ == "__main__":
     main()

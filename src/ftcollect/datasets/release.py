@@ -306,9 +306,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                           "gravity_compensation": "tool metadata of each log", "bias_removal": None,
                           "resampling": None},
         }
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         (tmp / "README.md").write_text(_card(name, version, frames))
+        manifest["files"] = {str(f.relative_to(tmp)): _sha256(f) for f in sorted(tmp.rglob("*")) if f.is_file()}
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         os.rename(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

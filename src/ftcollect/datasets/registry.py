@@ -1,0 +1,113 @@
+"""Registries of releases: list, verify, publish.
+
+A registry is a directory of <name>/<version>/ releases. `verify` recomputes every file's
+sha256 against the manifest, checks each Parquet file's schema and row count; `publish`
+copies a release into another registry and verifies the copy before it becomes visible.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ftcollect.datasets.release import SPLITS, ReleaseError, _sha256
+from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, SCHEMA
+
+
+@dataclass(frozen=True)
+class ReleaseInfo:
+    path: Path
+    name: str
+    version: str
+    frames: dict[str, dict[str, int]]
+    format_version: str
+
+
+def read_manifest(release: str | Path) -> dict:
+    path = Path(release) / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except OSError as exc:
+        raise ReleaseError(f"{release} is not a release: cannot read {path.name} ({exc.strerror})") from exc
+    except json.JSONDecodeError as exc:
+        raise ReleaseError(f"{path} is not valid JSON: {exc}") from exc
+
+
+def list_releases(registry: str | Path) -> list[ReleaseInfo]:
+    """Every <name>/<version> with a manifest, sorted by name and version."""
+    root = Path(registry)
+    if not root.is_dir():
+        raise ReleaseError(f"registry {root} is not a directory")
+    out = []
+    for manifest in sorted(root.glob("*/*/manifest.json")):
+        m = json.loads(manifest.read_text())
+        out.append(ReleaseInfo(manifest.parent, m["name"], m["version"], m["frames"], m["format_version"]))
+    return sorted(out, key=lambda r: (r.name, tuple(int(x) for x in r.version.split("."))))
+
+
+def verify(release: str | Path) -> list[str]:
+    """The problems found (empty when the release is intact): checksums, schema, counts."""
+    root = Path(release)
+    m = read_manifest(root)
+    problems = []
+    if m.get("format_version") != FRAME_FORMAT_VERSION:
+        problems.append(f"frame format {m.get('format_version')} (this ftcollect reads {FRAME_FORMAT_VERSION})")
+    for rel, digest in sorted(m.get("files", {}).items()):
+        f = root / rel
+        if not f.is_file():
+            problems.append(f"{rel}: missing")
+        elif _sha256(f) != digest:
+            problems.append(f"{rel}: checksum differs from the manifest")
+    listed = set(m.get("files", {})) | {"manifest.json"}
+    for f in sorted(root.rglob("*")):
+        if f.is_file() and str(f.relative_to(root)) not in listed:
+            problems.append(f"{f.relative_to(root)}: not in the manifest")
+    for config, splits in m.get("frames", {}).items():
+        for split, n in splits.items():
+            f = root / "data" / config / f"{split}-00000-of-00001.parquet"
+            if not f.is_file() or split not in SPLITS:
+                continue
+            try:
+                meta = pq.ParquetFile(f)
+            except (pa.ArrowInvalid, OSError) as exc:
+                problems.append(f"{f.relative_to(root)}: not readable as Parquet ({exc})")
+                continue
+            if not meta.schema_arrow.equals(SCHEMA, check_metadata=False):
+                problems.append(f"{f.relative_to(root)}: schema differs from frame format {FRAME_FORMAT_VERSION}")
+            if meta.metadata.num_rows != n:
+                problems.append(f"{f.relative_to(root)}: {meta.metadata.num_rows} rows, manifest says {n}")
+    return problems
+
+
+def publish(release: str | Path, registry: str | Path) -> Path:
+    """Copy a verified release to <registry>/<name>/<version>, verified again there."""
+    src = Path(release)
+    problems = verify(src)
+    if problems:
+        raise ReleaseError(f"{src} does not verify: " + "; ".join(problems))
+    if str(registry).startswith("hf://"):
+        raise ReleaseError("publishing to the Hugging Face Hub needs network access and the "
+                           "huggingface_hub package; copy the release directory with "
+                           "`huggingface-cli upload` where the Hub is reachable")
+    m = read_manifest(src)
+    final = Path(registry) / m["name"] / m["version"]
+    if final.exists():
+        raise ReleaseError(f"{final} exists; a published version never changes")
+    tmp = final.parent / f".{m['version']}.publish-{os.getpid()}"
+    final.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        shutil.copytree(src, tmp)
+        problems = verify(tmp)
+        if problems:
+            raise ReleaseError(f"the copy in {tmp} does not verify: " + "; ".join(problems))
+        os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final
