@@ -41,19 +41,15 @@ def main() -> None:
         fast = time.perf_counter() - begin
         n = sum(v for s in r.frames.values() for v in s.values())
         begin = time.perf_counter()
-        convert([logs], "bench", "1.0.1", Path(tmp) / "reg", workers=2)
-        fast2 = time.perf_counter() - begin
-        begin = time.perf_counter()
         store = typestore()
         with AnyReader(sorted(logs.glob("*.mcap")), default_typestore=store) as reader:
             conns = [c for c in reader.connections if c.topic in
                      ("/joint_states", "/ft_sensor/wrench", "/sim/external_wrench", "/joint_command")]
             count = sum(1 for c, _, raw in reader.messages(connections=conns) if reader.deserialize(raw, c.msgtype))
         slow = time.perf_counter() - begin
-        print(f"convert end to end: {n} frames in {fast:.2f} s = {n / fast:,.0f} frames/s; "
-              f"with --workers 2: {fast2:.2f} s = {n / fast2:,.0f} frames/s")
+        print(f"convert end to end: {n} frames in {fast:.2f} s = {n / fast:,.0f} frames/s")
         print(f"rosbags AnyReader, decode only ({count} messages): {slow:.2f} s = {n / slow:,.0f} frames/s")
-        print(f"ratio: {slow / fast:.1f}x (one process), {slow / fast2:.1f}x (two workers)")
+        print(f"ratio: {slow / fast:.1f}x")
 
 
 if __name__ == "__main__":

@@ -90,7 +90,7 @@ def test_splits_hold_whole_episodes_and_convert_is_byte_reproducible(logs, relea
         for split, eps in splits.items():
             df = pd.read_parquet(release / "data" / config / f"{split}-00000-of-00001.parquet")
             assert set(df.episode.unique()) == set(eps)
-    again = convert([logs], "sim", "1.0.1", tmp_path, workers=2)     # workers change nothing
+    again = convert([logs], "sim", "1.0.1", tmp_path)
     for p in sorted(release.glob("data/*/*.parquet")):
         assert p.read_bytes() == (again.path / p.relative_to(release)).read_bytes()
     with pytest.raises(ReleaseError, match="exists; a published version never changes"):

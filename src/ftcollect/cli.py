@@ -195,10 +195,8 @@ def recover_cmd(file: str, output: str | None) -> None:
 @click.option("--cutoff", type=click.FloatRange(min=0.1), default=10.0, show_default=True,
               help="Butterworth cutoff (Hz) of the velocity and acceleration filters.")
 @click.option("--zero-phase", is_flag=True, help="Filter forward-backward (offline only) instead of causally.")
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Processes reading and deriving episodes.")
 def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str, split: str,
-                cutoff: float, zero_phase: bool, workers: int) -> None:
+                cutoff: float, zero_phase: bool) -> None:
     """Convert ftcollect logs (files or directories) into a versioned Parquet release."""
     from ftcollect.datasets.release import ConvertOptions, convert
     from ftcollect.datasets.signals import DerivativeFilter
@@ -211,7 +209,7 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
         raise click.BadParameter("--split needs three fractions: train/validation/test")
     options = ConvertOptions(split=(fractions[0], fractions[1], fractions[2]),
                              derivative=DerivativeFilter(cutoff=cutoff, causal=not zero_phase))
-    r = convert(list(inputs), name, version, registry, options, workers=workers)
+    r = convert(list(inputs), name, version, registry, options)
     click.echo(f"wrote {r.path}: {r.episodes} episodes")
     for config, splits in sorted(r.frames.items()):
         click.echo(f"  {config}: " + ", ".join(f"{s} {n} frames" for s, n in splits.items()))

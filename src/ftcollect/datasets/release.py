@@ -242,26 +242,9 @@ def _size_category(n: int) -> str:
     return "10M<n<100M"
 
 
-def _episode_job(args: tuple[Path, ConvertOptions]) -> Episode:
-    return episode_from_log(args[0], args[1], {})
-
-
-def _read_episodes(files: list[Path], options: ConvertOptions, workers: int) -> list[Episode]:
-    if workers <= 1 or len(files) < 2:
-        cache: dict = {}
-        return [episode_from_log(f, options, cache) for f in files]
-    import multiprocessing as mp
-
-    # fork where available: the workers start with the libraries (and kinematics) loaded
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-    with ctx.Pool(workers) as pool:
-        return pool.map(_episode_job, [(f, options) for f in files], chunksize=1)
-
-
 def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
-            options: ConvertOptions = ConvertOptions(), *, workers: int = 1) -> ReleaseSummary:
-    """Convert ftcollect logs (files or directories of *.mcap) into a release; `workers`
-    processes read and derive the episodes (the result does not depend on it)."""
+            options: ConvertOptions = ConvertOptions()) -> ReleaseSummary:
+    """Convert ftcollect logs (files or directories of *.mcap) into a release."""
     if not _SEMVER.match(version):
         raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
     if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
@@ -279,7 +262,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     final = Path(registry) / name / version
     if final.exists():
         raise ReleaseError(f"{final} exists; a published version never changes: bump --version")
-    episodes = _read_episodes(files, options, workers)
+    cache: dict = {}
+    episodes = [episode_from_log(f, options, cache) for f in files]
     ids = [e.id for e in episodes]
     if len(set(ids)) != len(ids):
         raise ReleaseError("two inputs have the same episode id (file name); rename one")
