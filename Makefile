@@ -19,8 +19,10 @@ DEMO := demo-output
 demo: $(VENV)/.installed
 	$(BIN)/ftcollect sim-check --seconds 10
 	rm -rf $(DEMO)
-	$(BIN)/ftcollect fsds --ik-class 1 --duration 2m --episode 60s --seed 0 --workers 2 --out $(DEMO)/logs
-	$(BIN)/ftcollect info $(DEMO)/logs/*.mcap
+	$(BIN)/ftcollect fsds --ik-class 1 --duration 3m --episode 60s --seed 0 --workers 2 --out $(DEMO)/logs
+	$(BIN)/ftcollect info $(DEMO)/logs/fsds_ik1_s0_e0000.mcap
+	$(BIN)/ftcollect convert $(DEMO)/logs --name demo --version 0.1.0 --out $(DEMO)/registry
+	$(BIN)/ftcollect datasets verify $(DEMO)/registry/demo/0.1.0
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest
