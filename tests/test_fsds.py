@@ -109,19 +109,24 @@ def test_fixed_layout_packing_equals_rosbags_serialization():
     assert L["joint_states"].pack(12_000_000_345, q, i) == bytes(store.serialize_cdr(ref, "sensor_msgs/msg/JointState"))
 
 
-def test_sigkill_leaves_earlier_episodes_intact_and_the_active_file_recoverable(tmp_path):
+def _fsds_in_background(out: Path, episode: str, ready) -> subprocess.Popen:
+    """A long `ftcollect fsds` run in a subprocess, returned once ready(finished, active) holds."""
     code = (f"from ftcollect.cli import main; main(['fsds', '--ik-class', '1', '--duration', '10m', "
-            f"'--episode', '20s', '--out', {str(tmp_path)!r}])")
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            f"'--episode', {episode!r}, '--out', {str(out)!r}])")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 120
     while time.time() < deadline:
-        done = list(tmp_path.glob("*.mcap"))
-        active = list(tmp_path.glob("*.mcap.active"))
-        if len(done) >= 2 and active and active[0].stat().st_size > 400_000:
+        if ready(list(out.glob("*.mcap")), list(out.glob("*.mcap.active"))):
             break
         time.sleep(0.05)
+    return proc
+
+
+def test_sigkill_leaves_earlier_episodes_intact_and_the_active_file_recoverable(tmp_path):
+    proc = _fsds_in_background(tmp_path, "20s", lambda done, active: len(done) >= 2 and active
+                               and active[0].stat().st_size > 400_000)
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    proc.communicate()
     done = sorted(tmp_path.glob("*.mcap"))
     active = list(tmp_path.glob("*.mcap.active"))
     assert len(done) >= 2 and len(active) == 1
@@ -180,15 +185,7 @@ def test_writer_refuses_to_overwrite(tmp_path):
 
 
 def test_ctrl_c_finishes_the_current_log_cleanly(tmp_path):
-    code = (f"from ftcollect.cli import main; main(['fsds', '--ik-class', '1', '--duration', '10m', "
-            f"'--episode', '60s', '--out', {str(tmp_path)!r}])")
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        active = list(tmp_path.glob("*.mcap.active"))
-        if active and active[0].stat().st_size > 100_000:
-            break
-        time.sleep(0.05)
+    proc = _fsds_in_background(tmp_path, "60s", lambda done, active: active and active[0].stat().st_size > 100_000)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert "Aborted" in err.decode()

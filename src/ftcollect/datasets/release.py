@@ -146,7 +146,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
         cols[c] = pa.array(columns[:, k]) if true_w is not None or c not in TRUE_WRENCH \
             else pa.nulls(n, pa.float64())
     table = pa.table(cols, schema=SCHEMA)
-    source = {"file": path.name, "sha256": _sha256(path), "frames": n, "episode": episode_id,
+    source = {"file": path.name, "frames": n, "episode": episode_id,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
     return Episode(episode_id, recipe, ik_class, table, _moments(floats), source, dict(dropped))
 
@@ -263,7 +263,15 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     if final.exists():
         raise ReleaseError(f"{final} exists; a published version never changes: bump --version")
     cache: dict = {}
-    episodes = [episode_from_log(f, options, cache) for f in files]
+    # the sources' checksums in a thread while the episodes are read (hashlib releases the
+    # GIL on large buffers, so this runs on the other core)
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=1) as hasher:
+        digests = hasher.map(_sha256, files)
+        episodes = [episode_from_log(f, options, cache) for f in files]
+        for e, digest in zip(episodes, digests):
+            e.source["sha256"] = digest
     ids = [e.id for e in episodes]
     if len(set(ids)) != len(ids):
         raise ReleaseError("two inputs have the same episode id (file name); rename one")
