@@ -31,10 +31,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ftcollect import __version__
+from ftcollect.datasets.bags import TopicMapping, read_bag
 from ftcollect.datasets.mcap_logs import LogData, read_log
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.errors import FtcollectError
 from ftcollect.planners.ik import ArmIK
+from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
 from ftcollect.robots.tool import ToolInfo
@@ -130,11 +132,22 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     episode_id = path.name.removesuffix(".mcap")
     recipe = str(meta.get("recipe", "unknown"))
     ik_class = int(meta.get("ik_class", 0))
-    n = len(t)
+    table, floats = _episode_table(episode_id, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
+                                   q, qd, qdd, current, wrench, true_w)
+    source = {"file": path.name, "frames": len(t), "episode": episode_id,
+              "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
+    return Episode(episode_id, recipe, ik_class, table, _moments(floats), source, dict(dropped))
+
+
+def _episode_table(episode_id: str, recipe: str, ik_class: int, time: np.ndarray, q: np.ndarray,
+                   qd: np.ndarray, qdd: np.ndarray, current: np.ndarray, wrench: np.ndarray,
+                   true_w: np.ndarray | None) -> tuple[pa.Table, np.ndarray]:
+    """The frame table of one episode (schemas/frames.py) and its float columns as (n, k)."""
+    n = len(time)
     cols: dict[str, object] = {
         "episode": pa.array([episode_id] * n, pa.string()),
         "frame": pa.array(np.arange(n, dtype=np.int32)),
-        "time": pa.array((t - t[0]) / 1e9 if n else t.astype(float)),
+        "time": pa.array(np.asarray(time, dtype=float)),
         "recipe": pa.array([recipe] * n, pa.string()),
         "ik_class": pa.array(np.full(n, ik_class, dtype=np.int16)),
     }
@@ -145,10 +158,43 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     for k, c in enumerate(FLOAT_COLUMNS):
         cols[c] = pa.array(columns[:, k]) if true_w is not None or c not in TRUE_WRENCH \
             else pa.nulls(n, pa.float64())
-    table = pa.table(cols, schema=SCHEMA)
-    source = {"file": path.name, "frames": n, "episode": episode_id,
-              "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
-    return Episode(episode_id, recipe, ik_class, table, _moments(floats), source, dict(dropped))
+    return pa.table(cols, schema=SCHEMA), floats
+
+
+def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions) -> list[Episode]:
+    """A foreign bag -> one episode per gap-free segment, resampled to the mapping's rate."""
+    bag = read_bag(path, mapping)
+    stem = path.name.removesuffix(".bag").removesuffix(".mcap")
+    ik = _KINEMATICS.get(("vs060", None))
+    if mapping.robot == "vs060" and ik is None:
+        ik = _KINEMATICS[("vs060", None)] = ArmIK(RobotModel.load(SceneConfig(tool=None)), "ft_frame")
+    tool = ToolInfo(name=None, mass=mapping.tool_mass, com=np.asarray(mapping.tool_com, dtype=float),
+                    tip=np.zeros(3))
+    classes = load_ik_classes() if mapping.robot == "vs060" and mapping.ik_class == 0 else None
+    digest = _sha256(path) if path.is_file() else None
+    out = []
+    for k, seg in enumerate(bag.segments):
+        episode_id = f"{stem}_seg{k:03d}"
+        qd, qdd = Differentiator(1.0 / mapping.rate, 6, options.derivative).batch(seg.position)
+        wrench = seg.wrench
+        if mapping.tool_mass > 0 and mapping.robot == "vs060" and ik is not None:
+            wrench = wrench - tool.weight_wrench(ik.gravity_in_frame(seg.position))
+        ik_class = mapping.ik_class
+        if classes is not None and ik is not None:
+            labels = [classify(q, classes, ik) for q in seg.position[:: max(1, len(seg.position) // 20)]]
+            found = [c for c in labels if c is not None]
+            ik_class = max(set(found), key=found.count) if found else 0
+        table, floats = _episode_table(episode_id, mapping.recipe, ik_class, seg.time - seg.time[0],
+                                       seg.position, qd, qdd, seg.current, wrench, None)
+        source = {"file": path.name, "frames": len(seg.time), "episode": episode_id,
+                  "segment": [float(seg.time[0]), float(seg.time[-1])]}
+        if digest:
+            source["sha256"] = digest
+        dropped = dict(bag.dropped) if k == 0 else {}
+        if k == 0:
+            dropped.update({f"repaired: {r}": n for r, n in bag.repaired.items()})
+        out.append(Episode(episode_id, mapping.recipe, ik_class, table, _moments(floats), source, dropped))
+    return out
 
 
 def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float]) -> dict[str, str]:
@@ -242,23 +288,44 @@ def _size_category(n: int) -> str:
     return "10M<n<100M"
 
 
+def _is_ftcollect_log(path: Path) -> bool:
+    if path.suffix != ".mcap" or not path.is_file():
+        return False
+    try:
+        from mcap.reader import make_reader
+
+        with open(path, "rb") as f:
+            return any(m.name == "ftcollect" for m in make_reader(f).iter_metadata())
+    except Exception:  # unreadable: read_log says what to do about it
+        return True
+
+
 def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
-            options: ConvertOptions = ConvertOptions()) -> ReleaseSummary:
-    """Convert ftcollect logs (files or directories of *.mcap) into a release."""
+            options: ConvertOptions = ConvertOptions(), *, mapping: TopicMapping | None = None) -> ReleaseSummary:
+    """Convert ftcollect logs (files or directories of *.mcap) and, with a topic mapping,
+    other robots' bags (rosbag2 directories, .mcap, ROS 1 .bag) into a release."""
     if not _SEMVER.match(version):
         raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
     if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
         raise ReleaseError(f"release name {name!r}: use letters, digits, '_', '-', '.'")
     files: list[Path] = []
+    bags: list[Path] = []
     for item in map(Path, inputs):
-        if item.is_dir():
-            files += sorted(item.glob("*.mcap"))
+        if item.is_dir() and (item / "metadata.yaml").is_file():
+            bags.append(item)                                  # a rosbag2 directory
+        elif item.is_dir():
+            found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.bag"))
+            files += [f for f in found if _is_ftcollect_log(f)]
+            bags += [f for f in found if not _is_ftcollect_log(f)]
         elif item.is_file():
-            files.append(item)
+            (files if _is_ftcollect_log(item) else bags).append(item)
         else:
             raise ReleaseError(f"input {item} does not exist")
-    if not files:
+    if not files and not bags:
         raise ReleaseError("no .mcap logs in the inputs")
+    if bags and mapping is None:
+        raise ReleaseError(f"{bags[0]} is not an ftcollect log: pass --mapping FILE (topics, joint names, "
+                           "units) to convert other robots' bags")
     final = Path(registry) / name / version
     if final.exists():
         raise ReleaseError(f"{final} exists; a published version never changes: bump --version")
@@ -272,6 +339,9 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         episodes = [episode_from_log(f, options, cache) for f in files]
         for e, digest in zip(episodes, digests):
             e.source["sha256"] = digest
+    for bag in bags:
+        assert mapping is not None
+        episodes += episodes_from_bag(bag, mapping, options)
     ids = [e.id for e in episodes]
     if len(set(ids)) != len(ids):
         raise ReleaseError("two inputs have the same episode id (file name); rename one")
@@ -311,8 +381,13 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
             "splits": members,
             "frames": frames, "dropped": dict(sorted(dropped.items())), "repaired": {},
             "converter": {"split": list(options.split), "derivative": options.derivative.as_dict(),
-                          "gravity_compensation": "tool metadata of each log", "bias_removal": None,
-                          "resampling": None},
+                          "gravity_compensation": "tool metadata of each log; for bags the mapping's tool",
+                          "bias_removal": None,
+                          "resampling": None if mapping is None else
+                          {"rate": mapping.rate, "max_gap": mapping.max_gap, "stamps": mapping.stamps,
+                           "method": "linear interpolation"},
+                          "mapping": None if mapping is None else {k: (list(v) if isinstance(v, tuple) else v)
+                                                                   for k, v in mapping.__dict__.items()}},
         }
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         (tmp / "README.md").write_text(_card(name, version, frames))

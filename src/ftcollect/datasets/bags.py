@@ -1,0 +1,217 @@
+"""Other robots' recordings: ROS 2 bags (rosbag2 directories, sqlite3 or mcap; lone .mcap)
+and ROS 1 .bag files through rosbags, with a topic/field mapping, resampled onto one clock.
+
+A mapping (TOML, or the same keys from flags) says where things are:
+
+    joint_states = "/arm/joint_states"     # sensor_msgs/JointState: position (and effort)
+    joint_names = ["j1", "j2", "j3", "j4", "j5", "j6"]   # output order, matched by name
+    current_topic = ""                     # "" = JointState.effort of joint_states
+    current_field = "effort"
+    current_scale = 1.0                    # to A (0.001 for mA)
+    wrench = "/ft/wrench"                  # geometry_msgs/WrenchStamped
+    force_scale = 1.0                      # to N
+    torque_scale = 1.0                     # to Nm
+    stamps = "header"                      # "header" or "log"
+    rate = 100.0                           # Hz, the output clock
+    max_gap = 0.1                          # s without a sample that splits the episode
+    recipe = "fsds"
+    robot = "vs060"                        # known kinematics: classify(q), gravity compensation
+    ik_class = 0                           # 0: label by classify(q) (known robots)
+    tool_mass = 0.0                        # kg, for gravity compensation (0: none)
+    tool_com = [0.0, 0.0, 0.0]             # m, sensor frame
+
+Real bags are messy: every stream is sorted by stamp, exact duplicates dropped,
+non-finite samples dropped (each counted per reason), then linearly interpolated onto the
+output clock within the spans all streams cover; a gap longer than max_gap in any stream
+ends one segment (episode) and starts the next.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections import Counter
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader
+
+from ftcollect.errors import FtcollectError
+from ftcollect.schemas import typestore
+
+
+class MappingError(FtcollectError):
+    """A topic mapping does not fit the bag."""
+
+
+@dataclass(frozen=True)
+class TopicMapping:
+    joint_states: str = "/joint_states"
+    joint_names: tuple[str, ...] = ()
+    current_topic: str = ""
+    current_field: str = "effort"
+    current_scale: float = 1.0
+    wrench: str = "/ft_sensor/wrench"
+    force_scale: float = 1.0
+    torque_scale: float = 1.0
+    stamps: str = "header"
+    rate: float = 100.0
+    max_gap: float = 0.1
+    recipe: str = "fsds"
+    robot: str = ""               # "vs060": its kinematics label the IK class and remove the tool weight
+    ik_class: int = 0
+    tool_mass: float = 0.0
+    tool_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def load(cls, path: str | Path) -> TopicMapping:
+        try:
+            raw = tomllib.loads(Path(path).read_text())
+        except OSError as exc:
+            raise MappingError(f"cannot read mapping {path}: {exc.strerror}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise MappingError(f"mapping {path} is not valid TOML: {exc}") from exc
+        return cls.from_dict(raw)
+
+    @classmethod
+    def from_dict(cls, raw: dict) -> TopicMapping:
+        known = {f.name for f in fields(cls)}
+        unknown = set(raw) - known
+        if unknown:
+            raise MappingError(f"unknown mapping keys {sorted(unknown)}; keys: {sorted(known)}")
+        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
+        m = cls(**values)
+        if m.stamps not in ("header", "log"):
+            raise MappingError(f"stamps must be 'header' or 'log', got {m.stamps!r}")
+        return m
+
+
+@dataclass
+class Segment:
+    """One gap-free stretch on the output clock: arrays (n, 6)."""
+
+    time: np.ndarray          # s, on the bag's clock
+    position: np.ndarray
+    current: np.ndarray
+    wrench: np.ndarray
+
+
+@dataclass
+class BagData:
+    path: Path
+    segments: list[Segment]
+    dropped: Counter = field(default_factory=Counter)
+    repaired: Counter = field(default_factory=Counter)
+
+
+def _stamp(msg, log_time: int, mode: str) -> float:
+    if mode == "header" and hasattr(msg, "header"):
+        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    return log_time * 1e-9
+
+
+def _clean(t: np.ndarray, v: np.ndarray, name: str, dropped: Counter, repaired: Counter):
+    if len(t) and np.any(np.diff(t) < 0):
+        repaired[f"{name}: out-of-order stamps sorted"] += int(np.sum(np.diff(t) < 0))
+        order = np.argsort(t, kind="stable")
+        t, v = t[order], v[order]
+    finite = np.isfinite(v).all(axis=1) & np.isfinite(t)
+    if not finite.all():
+        dropped[f"{name}: non-finite sample"] += int((~finite).sum())
+        t, v = t[finite], v[finite]
+    if len(t) > 1:
+        dup = np.concatenate([[False], np.diff(t) == 0])
+        if dup.any():
+            dropped[f"{name}: duplicated stamp"] += int(dup.sum())
+            t, v = t[~dup], v[~dup]
+    return t, v
+
+
+def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
+    """Read and resample one bag (rosbag2 directory, .mcap or ROS 1 .bag)."""
+    p = Path(path)
+    dropped: Counter = Counter()
+    repaired: Counter = Counter()
+    try:
+        reader = AnyReader([p], default_typestore=typestore())
+        reader.open()
+    except Exception as exc:  # rosbags raises several unrelated types for unreadable bags
+        raise MappingError(f"{p} is not a bag rosbags can read ({exc})") from exc
+    try:
+        topics = {c.topic: c for c in reader.connections}
+        for need in filter(None, (mapping.joint_states, mapping.wrench, mapping.current_topic)):
+            if need not in topics:
+                raise MappingError(f"topic {need} not in {p.name}; topics: {', '.join(sorted(topics))}; "
+                                   "pass the right one in the mapping (joint_states / wrench / current_topic)")
+        names = mapping.joint_names
+        js_t, js_q, js_i = [], [], []
+        cur_t, cur_v = [], []
+        ft_t, ft_v = [], []
+        conns = [topics[mapping.joint_states], topics[mapping.wrench]]
+        if mapping.current_topic:
+            conns.append(topics[mapping.current_topic])
+        for conn, log_time, raw in reader.messages(connections=conns):
+            msg: Any = reader.deserialize(raw, conn.msgtype)
+            t = _stamp(msg, log_time, mapping.stamps)
+            if conn.topic == mapping.joint_states:
+                msg_names = list(msg.name)
+                if not names:
+                    names = tuple(msg_names)
+                try:
+                    idx = [msg_names.index(n) for n in names]
+                except ValueError as exc:
+                    raise MappingError(f"joint names {list(names)} do not match {msg_names} in "
+                                       f"{mapping.joint_states}; set joint_names in the mapping") from exc
+                js_t.append(t)
+                js_q.append(np.asarray(msg.position, dtype=float)[idx])
+                if not mapping.current_topic:
+                    effort = np.asarray(getattr(msg, mapping.current_field), dtype=float)
+                    js_i.append(effort[idx] if effort.size else np.full(len(idx), np.nan))
+            if mapping.current_topic and conn.topic == mapping.current_topic:
+                cur_t.append(t)
+                cur_v.append(np.asarray(getattr(msg, mapping.current_field), dtype=float))
+            if conn.topic == mapping.wrench:
+                w = msg.wrench
+                ft_t.append(t)
+                ft_v.append([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
+    finally:
+        reader.close()
+    if not js_t or not ft_t:
+        raise MappingError(f"{p.name} has no messages on {mapping.joint_states} or {mapping.wrench} (an empty bag)")
+    if len(names) != 6:
+        raise MappingError(f"{len(names)} joints in {mapping.joint_states}; the frame schema has 6")
+    q_t, q = _clean(np.array(js_t), np.array(js_q), "joint_states", dropped, repaired)
+    if mapping.current_topic:
+        i_t, i = _clean(np.array(cur_t), np.array(cur_v) * mapping.current_scale, "current", dropped, repaired)
+    else:
+        i_t, i = _clean(np.array(js_t), np.array(js_i) * mapping.current_scale, "current", dropped, repaired)
+    scale = np.array([mapping.force_scale] * 3 + [mapping.torque_scale] * 3)
+    w_t, w = _clean(np.array(ft_t), np.array(ft_v) * scale, "wrench", dropped, repaired)
+    segments = _resample([(q_t, q), (i_t, i), (w_t, w)], mapping, dropped)
+    return BagData(path=p, segments=segments, dropped=dropped, repaired=repaired)
+
+
+def _spans(t: np.ndarray, max_gap: float) -> list[tuple[float, float]]:
+    cuts = np.flatnonzero(np.diff(t) > max_gap)
+    starts = np.concatenate([[t[0]], t[cuts + 1]])
+    ends = np.concatenate([t[cuts], [t[-1]]])
+    return list(zip(starts, ends))
+
+
+def _resample(streams, mapping: TopicMapping, dropped: Counter) -> list[Segment]:
+    """The output clock over the spans every stream covers without a gap."""
+    spans = _spans(streams[0][0], mapping.max_gap)
+    for t, _ in streams[1:]:
+        other = _spans(t, mapping.max_gap)
+        spans = [(max(a, c), min(b, d)) for a, b in spans for c, d in other if min(b, d) > max(a, c)]
+    dt = 1.0 / mapping.rate
+    segments = []
+    for a, b in spans:
+        clock = a + np.arange(int(np.floor((b - a) / dt + 1e-9)) + 1) * dt
+        if len(clock) < 2:
+            dropped["segment shorter than two output samples"] += 1
+            continue
+        cols = [np.column_stack([np.interp(clock, t, v[:, k]) for k in range(v.shape[1])]) for t, v in streams]
+        segments.append(Segment(time=clock, position=cols[0], current=cols[1], wrench=cols[2]))
+    return segments

@@ -1,0 +1,132 @@
+"""Other robots' bags: ROS 2 and ROS 1, foreign names and rates, jitter and a gap."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin, Writer as Writer2
+from rosbags.typesys import Stores, get_typestore
+
+from ftcollect.cli import main
+from ftcollect.datasets.bags import MappingError, TopicMapping, read_bag
+from ftcollect.schemas.frames import SCHEMA
+
+NAMES = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
+ORDER = [2, 0, 1, 5, 3, 4]                 # the bag's joint order differs from the mapping's
+
+
+def q_of(t):
+    return np.column_stack([0.3 * np.sin(0.5 * t + k) for k in range(6)])
+
+
+def _messages(seed: int, gap: tuple[float, float]):
+    """Joint states at 500 Hz and F/T at 250 Hz with jitter, 0..6 s, nothing during `gap`."""
+    rng = np.random.default_rng(seed)
+    js = np.arange(0, 6, 1 / 500) + rng.normal(0, 2e-4, 3000)
+    ft = np.arange(0, 6, 1 / 250) + rng.normal(0, 4e-4, 1500)
+    keep = lambda t: (t > 0) & ~((t > gap[0]) & (t < gap[1]))  # noqa: E731
+    return np.sort(js[keep(js)]), np.sort(ft[keep(ft)])
+
+
+def _write(path: Path, ros1: bool, seed: int) -> None:
+    ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    T = ts.types
+    js_t, ft_t = _messages(seed, gap=(2.9, 3.3))
+    prefix = "msg/"                      # rosbags names types pkg/msg/Name for ROS 1 too
+    Time = T["builtin_interfaces/msg/Time"] if not ros1 else T["builtin_interfaces/msg/Time"]
+    with (Writer1(path) if ros1 else Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP)) as w:
+        cj = w.add_connection("/robot/joints", f"sensor_msgs/{prefix}JointState", typestore=ts)
+        cf = w.add_connection("/ati/wrench", f"geometry_msgs/{prefix}WrenchStamped", typestore=ts)
+        events = [(t, "js") for t in js_t] + [(t, "ft") for t in ft_t]
+        for t, kind in sorted(events):
+            stamp = Time(sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))
+            if kind == "js":
+                q = q_of(np.array([t]))[0]
+                hdr = T["std_msgs/msg/Header"](stamp=stamp, frame_id="", **({"seq": 0} if ros1 else {}))
+                msg = T["sensor_msgs/msg/JointState"](header=hdr, name=[NAMES[k] for k in ORDER],
+                                                      position=q[ORDER], velocity=np.zeros(0),
+                                                      effort=1000.0 * (q[ORDER] + 1))    # mA
+                conn, name = cj, "sensor_msgs/msg/JointState"
+            else:
+                hdr = T["std_msgs/msg/Header"](stamp=stamp, frame_id="ati", **({"seq": 0} if ros1 else {}))
+                v3 = T["geometry_msgs/msg/Vector3"]
+                msg = T["geometry_msgs/msg/WrenchStamped"](header=hdr, wrench=T["geometry_msgs/msg/Wrench"](
+                    force=v3(x=t, y=2 * t, z=-t), torque=v3(x=0.1, y=0.2, z=0.3)))
+                conn, name = cf, "geometry_msgs/msg/WrenchStamped"
+            data = ts.serialize_ros1(msg, name) if ros1 else ts.serialize_cdr(msg, name)
+            w.write(conn, int(t * 1e9) + 1_000_000, data)       # log time 1 ms after the stamp
+
+
+MAPPING = f"""
+joint_states = "/robot/joints"
+joint_names = {json.dumps(NAMES)}
+current_scale = 0.001
+wrench = "/ati/wrench"
+stamps = "header"
+rate = 100.0
+max_gap = 0.1
+recipe = "fsds"
+ik_class = 4
+"""
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory) -> tuple[Path, Path, Path]:
+    root = tmp_path_factory.mktemp("bags")
+    _write(root / "ros2_bag", ros1=False, seed=1)
+    _write(root / "robot.bag", ros1=True, seed=2)
+    mapping = root / "mapping.toml"
+    mapping.write_text(MAPPING)
+    return root / "ros2_bag", root / "robot.bag", mapping
+
+
+def test_both_bags_resample_onto_the_output_clock_and_the_gap_splits_them(bags):
+    ros2, ros1, mapping_file = bags
+    mapping = TopicMapping.load(mapping_file)
+    for bag in (ros2, ros1):
+        data = read_bag(bag, mapping)
+        assert len(data.segments) == 2                                # split at the 0.4 s gap
+        first, second = data.segments
+        assert first.time[-1] < 2.91 and second.time[0] > 3.29
+        for seg in data.segments:
+            np.testing.assert_allclose(np.diff(seg.time), 0.01, atol=1e-9)
+            np.testing.assert_allclose(seg.position, q_of(seg.time), atol=2e-4)   # joint order restored
+            np.testing.assert_allclose(seg.current, q_of(seg.time) + 1, atol=2e-4)  # mA -> A
+            np.testing.assert_allclose(seg.wrench[:, 0], seg.time, atol=2e-3)
+
+
+def test_bags_convert_into_the_release_schema(bags, tmp_path):
+    ros2, ros1, mapping_file = bags
+    result = CliRunner().invoke(main, ["convert", str(ros2), str(ros1), "--mapping", str(mapping_file),
+                                       "--name", "foreign", "--version", "0.1.0", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    release = tmp_path / "foreign" / "0.1.0"
+    manifest = json.loads((release / "manifest.json").read_text())
+    episodes = sorted(e for s in manifest["splits"]["fsds_ik4"].values() for e in s)
+    assert episodes == ["robot_seg000", "robot_seg001", "ros2_bag_seg000", "ros2_bag_seg001"]
+    frames = pd.concat(pd.read_parquet(p) for p in release.glob("data/fsds_ik4/*.parquet"))
+    assert len(frames) == sum(manifest["frames"]["fsds_ik4"].values())
+    table_schema = pd.read_parquet(next(release.glob("data/fsds_ik4/*.parquet"))).columns.tolist()
+    assert table_schema == SCHEMA.names
+    assert frames.true_fx.isna().all()                               # no ground truth for real bags
+    assert manifest["converter"]["resampling"]["rate"] == 100.0
+
+
+def test_bag_errors_name_what_to_pass(bags, tmp_path):
+    ros2, _, mapping_file = bags
+    with pytest.raises(MappingError, match=r"topic /joint_states not in ros2_bag; topics: /ati/wrench, /robot/joints"):
+        read_bag(ros2, TopicMapping())
+    with pytest.raises(MappingError, match="joint names .* do not match"):
+        read_bag(ros2, TopicMapping(joint_states="/robot/joints", wrench="/ati/wrench",
+                                    joint_names=("a", "b", "c", "d", "e", "f")))
+    with pytest.raises(MappingError, match="unknown mapping keys"):
+        TopicMapping.from_dict({"joint_state": "/x"})
+    result = CliRunner().invoke(main, ["convert", str(ros2), "--name", "x", "--version", "0.1.0",
+                                       "--out", str(tmp_path)])
+    assert result.exit_code != 0 and "pass --mapping" in result.output
