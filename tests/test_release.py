@@ -131,16 +131,56 @@ def test_differentiator_online_equals_offline():
     np.testing.assert_allclose(v[300:, 0], 0.7 * np.cos(0.7 * t[300:]), atol=0.05)
 
 
+def test_a_log_cut_short_is_salvaged_with_a_warning_and_counted(tmp_path):
+    collect_fsds(FsdsConfig(ik_class=1, frames=3000, episode_frames=3000, seed=9), tmp_path / "long", sim_backend)
+    source = next((tmp_path / "long").glob("*.mcap"))
+    data = source.read_bytes()
+    cut = tmp_path / "in" / (source.name + ".active")
+    cut.parent.mkdir()
+    cut.write_bytes(data[: len(data) // 2])
+    with pytest.warns(UserWarning, match="cut short"):
+        r = convert([cut.parent], "x", "1.0.0", tmp_path / "reg")
+    manifest = json.loads((r.path / "manifest.json").read_text())
+    lost = [v for k, v in manifest["dropped"].items() if k.startswith("truncated log")]
+    assert lost and lost[0] > 0
+    frames = sum(n for s in manifest["frames"].values() for n in s.values())
+    assert 0 < frames < len(read_log(source).topics["/joint_states"].time)
+
+
+def test_unsorted_duplicated_and_nan_samples_are_repaired_or_dropped_and_counted(tmp_path, logs):
+    from ftcollect.collect.recorder import LogWriter
+
+    names = tuple(f"joint{i}" for i in range(1, 7))
+    path = tmp_path / "messy.mcap"
+    stamps = [k * 10_000_000 for k in range(300)]
+    stamps[50], stamps[51] = stamps[51], stamps[50]       # out of order
+    stamps[100] = stamps[99]                               # duplicated
+    meta = json.loads(json.dumps({"recipe": "fsds", "ik_class": 1, "control_period": 0.01, "robot": "vs060",
+                                  "tool": {"name": "sphere50", "mass": 0.08, "com": [0, 0, 0.05], "tip": [0, 0, 0.065]}}))
+    with LogWriter(path, meta, names, with_truth=False) as w:
+        for k, t in enumerate(stamps):
+            q = np.full(6, 0.001 * k) + np.array([0, 0, 1.5, 0, 1.5, 0])
+            wrench = np.full(6, np.nan) if k == 200 else np.zeros(6)
+            w.write_values(t, q, np.zeros(6), wrench, q, np.zeros(6), None)
+    r = convert([path], "messy", "1.0.0", tmp_path / "reg")
+    manifest = json.loads((r.path / "manifest.json").read_text())
+    d = manifest["dropped"]
+    assert d["joint_states: duplicated stamp"] == 1
+    assert d["ft_sensor/wrench: non-finite sample"] == 1
+    assert d["repaired: joint_states: out-of-order stamps sorted"] == 1
+    assert sum(n for s in manifest["frames"].values() for n in s.values()) == 299
+
+
 def test_bad_inputs_say_what_to_do(tmp_path, logs):
-    active = tmp_path / "cut.mcap"
-    data = sorted(logs.glob("*.mcap"))[0].read_bytes()
-    active.write_bytes(data[: len(data) // 2])
-    with pytest.raises(Exception, match="ftcollect recover"):
-        convert([active], "x", "1.0.0", tmp_path / "reg")
+    tiny = tmp_path / "tiny.mcap.active"
+    tiny.write_bytes(sorted(logs.glob("*.mcap"))[0].read_bytes()[:5000])    # before any chunk ended
+    with pytest.warns(UserWarning), pytest.raises(ReleaseError, match="before its first complete chunk"):
+        convert([tiny], "x", "1.0.0", tmp_path / "reg0")
     with pytest.raises(ReleaseError, match="semantic"):
         convert([logs], "x", "1.0", tmp_path / "reg")
+    (tmp_path / "empty").mkdir()
     with pytest.raises(ReleaseError, match="no .mcap logs"):
-        convert([tmp_path / "reg"], "x", "1.0.0", tmp_path / "reg2") if (tmp_path / "reg").mkdir() is None else None
+        convert([tmp_path / "empty"], "x", "1.0.0", tmp_path / "reg2")
 
 
 def test_stats_match_the_parquet_columns(release):

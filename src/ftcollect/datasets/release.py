@@ -22,6 +22,7 @@ import json
 import os
 import re
 import shutil
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +33,7 @@ import pyarrow.parquet as pq
 
 from ftcollect import __version__
 from ftcollect.datasets.bags import TopicMapping, read_bag
-from ftcollect.datasets.mcap_logs import LogData, read_log
+from ftcollect.datasets.mcap_logs import LogData, ReadError, read_log
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.errors import FtcollectError
 from ftcollect.planners.ik import ArmIK
@@ -101,35 +102,84 @@ def _model_for(log: LogData, cache: dict) -> tuple[ArmIK, ToolInfo]:
     return ik, tool
 
 
+def _salvage(path: Path, dropped: dict[str, int]) -> Path:
+    """A cut-short log (crash): its complete chunks, recovered into a temporary file."""
+    import tempfile
+
+    from ftcollect.collect.recorder import recover
+
+    fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ftcollect_salvage_")
+    os.close(fd)
+    os.unlink(tmp)
+    report = recover(path, tmp)
+    dropped[f"truncated log {path.name}: bytes lost"] += report.bytes_lost
+    warnings.warn(f"{path} was cut short: converted the {report.messages} messages of its complete "
+                  f"chunks, lost the last {report.bytes_lost} bytes (counted in the manifest)", stacklevel=3)
+    return Path(tmp)
+
+
+def _clean_topic(name: str, times: np.ndarray, values: np.ndarray, dropped: dict[str, int],
+                 repaired: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted by stamp, duplicated stamps and non-finite samples dropped; each counted."""
+    if len(times) > 1 and np.any(np.diff(times) < 0):
+        repaired[f"{name}: out-of-order stamps sorted"] += int(np.sum(np.diff(times) < 0))
+        order = np.argsort(times, kind="stable")
+        times, values = times[order], values[order]
+    finite = np.isfinite(values).all(axis=1)
+    if not finite.all():
+        dropped[f"{name}: non-finite sample"] += int((~finite).sum())
+        times, values = times[finite], values[finite]
+    if len(times) > 1:
+        dup = np.concatenate([[False], np.diff(times) == 0])
+        if dup.any():
+            dropped[f"{name}: duplicated stamp"] += int(dup.sum())
+            times, values = times[~dup], values[~dup]
+    return times, values
+
+
 def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episode:
-    """One log -> one episode table (derived signals, compensated F/T)."""
-    log = read_log(path)
-    meta = log.metadata
+    """One log -> one episode table (derived signals, compensated F/T). A log cut short is
+    salvaged first; unsorted, duplicated or non-finite samples are repaired or dropped and
+    counted; streams whose stamps then differ are interpolated onto the joint states'."""
     dropped: dict[str, int] = defaultdict(int)
-    js = log.topics["/joint_states"]
-    t = js.time
-    q, current = js.values[:, :6], js.values[:, 6:12]
-    keep = np.isfinite(js.values).all(axis=1)
-    ft = log.topics.get("/ft_sensor/wrench")
-    truth = log.topics.get("/sim/external_wrench")
-    for name, topic in (("ft", ft), ("truth", truth)):
-        if topic is not None and not np.array_equal(topic.time, t):
-            raise ReleaseError(f"{path}: {name} stamps differ from the joint states'; this log needs "
-                               "resampling, which the converter does not do for ftcollect logs yet")
-    if ft is None:
+    repaired: dict[str, int] = defaultdict(int)
+    try:
+        log = read_log(path)
+    except ReadError:
+        if path.suffix not in (".mcap", ".active") and not path.name.endswith(".mcap.active"):
+            raise
+        salvaged = _salvage(path, dropped)
+        try:
+            log = read_log(salvaged)
+        except ReadError as exc:
+            raise ReleaseError(f"{path} was cut short before its first complete chunk: nothing in it "
+                               "to convert; leave it out") from exc
+        finally:
+            salvaged.unlink(missing_ok=True)
+    meta = log.metadata
+    if "/ft_sensor/wrench" not in log.topics:
         raise ReleaseError(f"{path} has no /ft_sensor/wrench: nothing to label frames with")
-    keep &= np.isfinite(ft.values).all(axis=1)
-    dropped["non-finite sample"] += int((~keep).sum())
-    if np.any(np.diff(t) <= 0):
-        raise ReleaseError(f"{path}: joint-state stamps are not increasing")
+    js = log.topics["/joint_states"]
+    t, jv = _clean_topic("joint_states", js.time, js.values, dropped, repaired)
+    streams = {}
+    for topic in ("/ft_sensor/wrench", "/sim/external_wrench"):
+        data = log.topics.get(topic)
+        if data is None:
+            continue
+        st, sv = _clean_topic(topic.strip("/"), data.time, data.values, dropped, repaired)
+        if not np.array_equal(st, t):
+            repaired[f"{topic.strip('/')}: interpolated onto the joint-state stamps"] += len(t)
+            sv = np.column_stack([np.interp(t, st, sv[:, k]) for k in range(sv.shape[1])])
+        streams[topic] = sv
+    q, current = jv[:, :6], jv[:, 6:12]
+    wrench_raw = streams["/ft_sensor/wrench"]
+    true_w = streams.get("/sim/external_wrench")
     period = float(meta.get("control_period", np.median(np.diff(t)) / 1e9))
-    q, current, t = q[keep], current[keep], t[keep]
-    wrench_raw = ft.values[keep]
-    true_w = truth.values[keep] if truth is not None else None
     qd, qdd = Differentiator(period, 6, options.derivative).batch(q)
     ik, tool = _model_for(log, cache)
     wrench = wrench_raw - tool.weight_wrench(ik.gravity_in_frame(q))
-    episode_id = path.name.removesuffix(".mcap")
+    episode_id = path.name.removesuffix(".active").removesuffix(".mcap")
+    dropped.update({f"repaired: {k}": v for k, v in repaired.items()})
     recipe = str(meta.get("recipe", "unknown"))
     ik_class = int(meta.get("ik_class", 0))
     table, floats = _episode_table(episode_id, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
@@ -289,6 +339,8 @@ def _size_category(n: int) -> str:
 
 
 def _is_ftcollect_log(path: Path) -> bool:
+    if path.name.endswith(".mcap.active"):
+        return True                      # ours, cut short by a crash: salvaged when read
     if path.suffix != ".mcap" or not path.is_file():
         return False
     try:
@@ -314,7 +366,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         if item.is_dir() and (item / "metadata.yaml").is_file():
             bags.append(item)                                  # a rosbag2 directory
         elif item.is_dir():
-            found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.bag"))
+            found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.mcap.active")) + sorted(item.glob("*.bag"))
             files += [f for f in found if _is_ftcollect_log(f)]
             bags += [f for f in found if not _is_ftcollect_log(f)]
         elif item.is_file():
