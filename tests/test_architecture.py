@@ -23,6 +23,7 @@ FORBIDDEN = {
     "control": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
     "schemas": {"sim", "collect", "planners", "control", "cli", "click", "torch"},
     "datasets": {"sim", "collect", "control", "train", "cli", "click", "torch"},
+    "mcapfile": {"sim", "collect", "datasets", "planners", "cli", "click", "torch"},
 }
 
 

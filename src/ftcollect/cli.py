@@ -176,7 +176,7 @@ def info(files: tuple[str, ...]) -> None:
               help="Where to write the salvaged log (default: the name without .active).")
 def recover_cmd(file: str, output: str | None) -> None:
     """Salvage a truncated log (every complete chunk) into a valid MCAP."""
-    from ftcollect.collect.recorder import recover
+    from ftcollect.mcapfile import recover
 
     r = recover(file, output)
     if r.complete:

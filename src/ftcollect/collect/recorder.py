@@ -2,8 +2,8 @@
 
 A log is written as NAME.mcap.active and renamed to NAME.mcap on a clean close, so that
 other tools never pick up a half file. Chunks are small (CHUNK_SIZE, ~4 s of frames at
-100 Hz), so a crash loses at most the chunk in memory; `recover()` salvages every complete
-chunk of an .active file into a valid MCAP and says how much was lost. The log holds no
+100 Hz), so a crash loses at most the chunk in memory; `recover()` (ftcollect.mcapfile) salvages
+every complete chunk of an .active file into a valid MCAP and says how much was lost. The log holds no
 wall-clock time: message times are the robot clock, so the same seed gives the same bytes.
 """
 
@@ -17,17 +17,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
 from ftcollect import __version__
-from ftcollect.collect.mcap_writer import MESSAGE_HEADER, MESSAGE_RECORD_OVERHEAD, OP_MESSAGE, McapWriter
 from ftcollect.errors import FtcollectError
+from ftcollect.mcapfile import (ACTIVE_SUFFIX, MESSAGE_HEADER, MESSAGE_RECORD_OVERHEAD, OP_MESSAGE, McapWriter,
+                               recover)
+
+__all__ = ["ACTIVE_SUFFIX", "CHUNK_SIZE", "Frame", "LogError", "LogWriter", "recover"]
 from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
 
 CHUNK_SIZE = 256 * 1024   # bytes uncompressed: ~400 frames = ~4 s at 100 Hz
-ACTIVE_SUFFIX = ".active"
 
 
 class LogError(FtcollectError):
@@ -202,59 +201,3 @@ def _layouts(joint_names: tuple[str, ...], ft_frame: str) -> dict[str, FixedLayo
                               "header.stamp"),
         "command": FixedLayout("ftcollect_msgs/msg/JointCommand", cmd, ("position", "velocity"), "stamp"),
     }
-
-
-@dataclass(frozen=True)
-class RecoveryReport:
-    source: Path
-    output: Path
-    messages: int
-    bytes_read: int
-    bytes_lost: int
-    complete: bool     # the source had its footer: nothing was lost
-
-
-def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) -> RecoveryReport:
-    """Salvage every complete chunk of a (truncated) MCAP into a valid file.
-
-    output defaults to the name without `.active` (NAME.mcap), or NAME.recovered.mcap when
-    that exists. Schemas, channels, metadata and messages are copied in file order.
-    """
-    src = Path(path)
-    if not src.is_file():
-        raise LogError(f"{src} does not exist")
-    if output is None:
-        base = src.with_name(src.name[: -len(ACTIVE_SUFFIX)]) if src.name.endswith(ACTIVE_SUFFIX) else src
-        output = base if base != src and not base.exists() else base.with_suffix(".recovered.mcap")
-    out = Path(output)
-    if out.exists():
-        raise LogError(f"{out} exists; pass another output path")
-    size = src.stat().st_size
-    schemas: dict[int, int] = {}
-    channels: dict[int, int] = {}
-    messages = 0
-    complete = False
-    last_good = 0
-    with open(src, "rb") as f, open(out, "xb") as g:
-        w = McapWriter(g, chunk_size=CHUNK_SIZE, library=f"ftcollect/{__version__} recover")
-        reader = StreamReader(f, skip_magic=False)
-        try:
-            for record in reader.records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = w.register_schema(record.name, record.encoding, record.data)
-                elif isinstance(record, Channel):
-                    channels[record.id] = w.register_channel(record.topic, record.message_encoding,
-                                                             schemas[record.schema_id], dict(record.metadata))
-                elif isinstance(record, Message):
-                    w.add_message(channels[record.channel_id], record.log_time, record.data,
-                                  record.publish_time, record.sequence)
-                    messages += 1
-                    last_good = f.tell()
-                elif isinstance(record, Metadata):
-                    w.add_metadata(record.name, dict(record.metadata))
-            complete = True
-        except (McapError, struct.error, EOFError):
-            pass            # the cut: everything before it is copied; zstd/lz4 errors included
-        w.finish()
-    return RecoveryReport(source=src, output=out, messages=messages, bytes_read=last_good if not complete else size,
-                          bytes_lost=0 if complete else size - last_good, complete=complete)

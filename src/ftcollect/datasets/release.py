@@ -106,7 +106,7 @@ def _salvage(path: Path, dropped: dict[str, int]) -> Path:
     """A cut-short log (crash): its complete chunks, recovered into a temporary file."""
     import tempfile
 
-    from ftcollect.collect.recorder import recover
+    from ftcollect.mcapfile import recover
 
     fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ftcollect_salvage_")
     os.close(fd)
