@@ -108,6 +108,14 @@ def test_hugging_face_datasets_loads_the_three_splits(release, tmp_path, monkeyp
     assert ds["train"].features["q1"].dtype == "float64"
 
 
+def test_coverage_plots_lie_beside_the_release(release):
+    plots = sorted(p.name for p in (release / "plots").glob("*.png"))
+    assert plots == ["fsds_ik1_velocity.png", "fsds_ik2_velocity.png", "tool_positions.png"]
+    manifest = json.loads((release / "manifest.json").read_text())
+    assert "plots/tool_positions.png" in manifest["files"]
+    assert all((release / "plots" / p).stat().st_size > 10_000 for p in plots)
+
+
 def test_split_assignment_is_deterministic_and_complete():
     ids = [f"ep{k}" for k in range(10)]
     a = assign_splits(ids, (0.8, 0.1, 0.1))

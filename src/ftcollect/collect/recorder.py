@@ -22,9 +22,9 @@ from ftcollect import __version__
 from ftcollect.errors import FtcollectError
 from ftcollect.mcapfile import (ACTIVE_SUFFIX, MESSAGE_HEADER, MESSAGE_RECORD_OVERHEAD, OP_MESSAGE, McapWriter,
                                recover)
+from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
 
 __all__ = ["ACTIVE_SUFFIX", "CHUNK_SIZE", "Frame", "LogError", "LogWriter", "recover"]
-from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
 
 CHUNK_SIZE = 256 * 1024   # bytes uncompressed: ~400 frames = ~4 s at 100 Hz
 

@@ -330,6 +330,24 @@ def _card(name: str, version: str, configs: dict[str, dict[str, int]]) -> str:
     return "\n".join(lines)
 
 
+def _plots(root: Path, by_config: dict[str, list[Episode]]) -> None:
+    """plots/<config>_velocity.png per config, plots/tool_positions.png for all."""
+    from ftcollect.datasets.plots import tool_positions, velocity_histograms
+
+    out = root / "plots"
+    out.mkdir()
+    positions = {}
+    ik = _KINEMATICS.get(("vs060", "sphere50")) or next(iter(_KINEMATICS.values()), None)
+    for config, eps in sorted(by_config.items()):
+        qd = np.vstack([np.column_stack([e.table.column(c).to_numpy() for c in QD]) for e in eps])
+        velocity_histograms(qd, config, out / f"{config}_velocity.png")
+        if ik is not None:
+            q = np.vstack([np.column_stack([e.table.column(c).to_numpy() for c in Q])[::10] for e in eps])
+            positions[config] = ik.forward_batch(q)[1]
+    if positions:
+        tool_positions(positions, out / "tool_positions.png")
+
+
 def _size_category(n: int) -> str:
     for limit, label in ((1_000, "n<1K"), (10_000, "1K<n<10K"), (100_000, "10K<n<100K"),
                          (1_000_000, "100K<n<1M"), (10_000_000, "1M<n<10M")):
@@ -441,6 +459,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                           "mapping": None if mapping is None else {k: (list(v) if isinstance(v, tuple) else v)
                                                                    for k, v in mapping.__dict__.items()}},
         }
+        _plots(tmp, by_config)
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         (tmp / "README.md").write_text(_card(name, version, frames))
         manifest["files"] = {str(f.relative_to(tmp)): _sha256(f) for f in sorted(tmp.rglob("*")) if f.is_file()}
