@@ -195,9 +195,9 @@ def test_ctrl_c_finishes_the_current_log_cleanly(tmp_path):
     with open(logs[0], "rb") as f:
         reader = make_reader(f, validate_crcs=True)
         stats = reader.get_summary().statistics
-        events = [m for m in reader.iter_messages(topics=["/events"])]
+        events = [m for _, _, m in reader.iter_messages(topics=["/events"])]
     assert stats.channel_message_counts and stats.message_count > 1000
-    assert len(events) == 2                                     # start, and the end written on the way out
+    assert b"fsds_start" in events[0].data and b"fsds_end" in events[-1].data   # the end, written on the way out
 
 
 def test_one_struct_frame_path_writes_the_same_file_as_message_by_message(tmp_path):

@@ -58,11 +58,17 @@ def test_every_frame_is_accounted_for_with_its_logged_values(logs, release):
         qd, qdd = Differentiator(0.01, 6, DerivativeFilter()).batch(js[:, :6])
         np.testing.assert_allclose(ep[list(QD)].to_numpy(), qd, atol=1e-12)
         np.testing.assert_allclose(ep[list(QDD)].to_numpy(), qdd, atol=1e-9)
-        # F/T: the raw reading minus the tool's weight in the sensor frame (Pinocchio FK)
+        # F/T: the raw reading minus the tool's weight in the sensor frame (Pinocchio FK) and
+        # minus the bias measured on the episode's still segment
         raw = log.topics["/ft_sensor/wrench"].values
+        bias = np.array(next(s["ft_bias"] for s in manifest["sources"] if s["file"] == log_path.name))
         for k in (0, len(ep) // 2, len(ep) - 1):
             rot = model.sensor_rotation(js[k, :6])
-            np.testing.assert_allclose(ep[list(WRENCH)].to_numpy()[k], raw[k] - model.tool.gravity_wrench(rot), atol=1e-9)
+            np.testing.assert_allclose(ep[list(WRENCH)].to_numpy()[k],
+                                       raw[k] - model.tool.gravity_wrench(rot) - bias, atol=1e-9)
+        # tared, the reading agrees with the simulator's truth to the noise (the bias is up to 2 N)
+        err = ep[list(WRENCH)].to_numpy() - ep[list(TRUE_WRENCH)].to_numpy()
+        assert np.abs(err[:, :3].mean(axis=0)).max() < 0.1 and np.abs(bias[:3]).max() > 0.1
         np.testing.assert_allclose(np.diff(ep.time.to_numpy()), 0.01, atol=1e-9)
     total = sum(n for splits in manifest["frames"].values() for n in splits.values())
     assert total == 2500 + 1200

@@ -195,10 +195,11 @@ def recover_cmd(file: str, output: str | None) -> None:
 @click.option("--cutoff", type=click.FloatRange(min=0.1), default=10.0, show_default=True,
               help="Butterworth cutoff (Hz) of the velocity and acceleration filters.")
 @click.option("--zero-phase", is_flag=True, help="Filter forward-backward (offline only) instead of causally.")
+@click.option("--no-tare", is_flag=True, help="Keep the F/T bias (no removal on the still segment).")
 @click.option("--mapping", "mapping_file", type=click.Path(exists=True, dir_okay=False), default=None,
               help="TOML topic/field mapping for other robots' bags (see datasets/bags.py).")
 def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str, split: str,
-                cutoff: float, zero_phase: bool, mapping_file: str | None) -> None:
+                cutoff: float, zero_phase: bool, no_tare: bool, mapping_file: str | None) -> None:
     """Convert ftcollect logs (files or directories) into a versioned Parquet release."""
     from ftcollect.datasets.release import ConvertOptions, convert
     from ftcollect.datasets.signals import DerivativeFilter
@@ -210,7 +211,8 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
     if len(fractions) != 3:
         raise click.BadParameter("--split needs three fractions: train/validation/test")
     options = ConvertOptions(split=(fractions[0], fractions[1], fractions[2]),
-                             derivative=DerivativeFilter(cutoff=cutoff, causal=not zero_phase))
+                             derivative=DerivativeFilter(cutoff=cutoff, causal=not zero_phase),
+                             tare=not no_tare)
     from ftcollect.datasets.bags import TopicMapping
 
     mapping = TopicMapping.load(mapping_file) if mapping_file else None

@@ -40,6 +40,7 @@ class FsdsConfig:
     tool: ToolName = "sphere50"
     speed_fraction: float = 0.1        # of the robot's velocity/acceleration limits
     pushes: bool = True
+    still_seconds: float = 1.0         # recorded hands-off hold at the start: the F/T tare
     classes_file: str | None = None
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
@@ -158,6 +159,13 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             moves = motions()
             TickLoop(robot).run(zip(*next(moves)))           # to the class region, unrecorded
             log.event(stamp_ns(loop.state.stamp), "fsds_start", ik_class=config.ik_class, episode=spec.index)
+            # a still, hands-off hold first: what the converter tares the F/T sensor on
+            still = int(round(config.still_seconds / config.control_period))
+            if still > 0:
+                q_hold = loop.state.position
+                log.event(stamp_ns(loop.state.stamp), "still_start")
+                loop.run(((q_hold, None) for _ in range(still)), limit=min(still, spec.frames))
+                log.event(stamp_ns(loop.state.stamp), "still_end")
             if config.pushes:
                 operator.push_randomly(spec.seed)
             while loop.frames < spec.frames and loop.stop is None:

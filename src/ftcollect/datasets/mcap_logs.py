@@ -52,6 +52,10 @@ class LogData:
     metadata: dict
     joint_names: tuple[str, ...]
     topics: dict[str, TopicData] = field(default_factory=dict)
+    events: list[tuple[int, dict]] = field(default_factory=list)    # (log time ns, JSON)
+
+    def event_times(self, name: str) -> list[int]:
+        return [t for t, e in self.events if e.get("event") == name]
 
 
 def _values(msg, name: str, n: int) -> list[float]:
@@ -93,6 +97,11 @@ def read_log(path: str | Path, *, fast: bool = True) -> LogData:
             raise ReadError(f"{p} has no /joint_states; topics: {', '.join(sorted(by_topic))}")
         log = LogData(path=p, metadata=metadata, joint_names=())
         schema_names = {sid: s.name for sid, s in summary.schemas.items()}
+        if "/events" in by_topic:
+            for _, _, m in reader.iter_messages(topics=["/events"]):
+                event: Any = store.deserialize_cdr(m.data, "std_msgs/msg/String")
+                text = event.data
+                log.events.append((m.log_time, _json(text) if isinstance(_json(text), dict) else {"event": text}))
         if fast:
             payloads = _payloads_by_chunk(f, summary, {cid for cid, _ in wanted.values()})
         for topic, (cid, channel) in wanted.items():

@@ -56,6 +56,7 @@ class ReleaseError(FtcollectError):
 class ConvertOptions:
     split: tuple[float, float, float] = (0.8, 0.1, 0.1)
     derivative: DerivativeFilter = field(default_factory=DerivativeFilter)
+    tare: bool = True        # remove the F/T bias measured on each episode's still segment
 
 
 @dataclass
@@ -178,6 +179,16 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     qd, qdd = Differentiator(period, 6, options.derivative).batch(q)
     ik, tool = _model_for(log, cache)
     wrench = wrench_raw - tool.weight_wrench(ik.gravity_in_frame(q))
+    bias = None
+    if options.tare:
+        starts, ends = log.event_times("still_start"), log.event_times("still_end")
+        if starts and ends:
+            still = (t > starts[0]) & (t <= ends[0])
+            if still.sum() >= 10:
+                bias = wrench[still].mean(axis=0)
+                wrench = wrench - bias
+        if bias is None:
+            dropped["episodes without a still segment: not tared"] += 1
     episode_id = path.name.removesuffix(".active").removesuffix(".mcap")
     dropped.update({f"repaired: {k}": v for k, v in repaired.items()})
     recipe = str(meta.get("recipe", "unknown"))
@@ -185,7 +196,8 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     table, floats = _episode_table(episode_id, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
                                    q, qd, qdd, current, wrench, true_w)
     source = {"file": path.name, "frames": len(t), "episode": episode_id,
-              "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash")}
+              "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash"),
+              "ft_bias": None if bias is None else [float(b) for b in bias]}
     return Episode(episode_id, recipe, ik_class, table, _moments(floats), source, dict(dropped))
 
 
@@ -452,7 +464,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
             "frames": frames, "dropped": dict(sorted(dropped.items())), "repaired": {},
             "converter": {"split": list(options.split), "derivative": options.derivative.as_dict(),
                           "gravity_compensation": "tool metadata of each log; for bags the mapping's tool",
-                          "bias_removal": None,
+                          "bias_removal": "mean of the still segment (events still_start/still_end)"
+                          if options.tare else None,
                           "resampling": None if mapping is None else
                           {"rate": mapping.rate, "max_gap": mapping.max_gap, "stamps": mapping.stamps,
                            "method": "linear interpolation"},
