@@ -97,13 +97,22 @@ def read_log(path: str | Path, *, fast: bool = True) -> LogData:
             raise ReadError(f"{p} has no /joint_states; topics: {', '.join(sorted(by_topic))}")
         log = LogData(path=p, metadata=metadata, joint_names=())
         schema_names = {sid: s.name for sid, s in summary.schemas.items()}
-        if "/events" in by_topic:
-            for _, _, m in reader.iter_messages(topics=["/events"]):
-                event: Any = store.deserialize_cdr(m.data, "std_msgs/msg/String")
-                text = event.data
-                log.events.append((m.log_time, _json(text) if isinstance(_json(text), dict) else {"event": text}))
+        events_cid = by_topic["/events"][0] if "/events" in by_topic else None
+        raw_events: list[tuple[int, Any]]
         if fast:
-            payloads = _payloads_by_chunk(f, summary, {cid for cid, _ in wanted.values()})
+            payloads = _payloads_by_chunk(f, summary, {cid for cid, _ in wanted.values()}
+                                          | ({events_cid} if events_cid is not None else set()))
+            if events_cid is not None:
+                ev_times, ev_data = payloads[events_cid]
+                raw_events = list(zip(ev_times.tolist(), list(ev_data)))    # type: ignore[call-overload]
+            else:
+                raw_events = []
+        else:
+            raw_events = [(m.log_time, m.data) for _, _, m in reader.iter_messages(topics=["/events"])]
+        for stamp, data in raw_events:
+            event: Any = store.deserialize_cdr(bytes(data), "std_msgs/msg/String")
+            parsed = _json(event.data)
+            log.events.append((int(stamp), parsed if isinstance(parsed, dict) else {"event": event.data}))
         for topic, (cid, channel) in wanted.items():
             msgtype = schema_names[channel.schema_id]
             blobs: Any

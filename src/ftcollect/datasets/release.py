@@ -347,11 +347,12 @@ def _plots(root: Path, by_config: dict[str, list[Episode]]) -> None:
     from ftcollect.datasets.plots import tool_positions, velocity_histograms
 
     out = root / "plots"
-    out.mkdir()
+    out.mkdir(parents=True)
     positions = {}
     ik = _KINEMATICS.get(("vs060", "sphere50")) or next(iter(_KINEMATICS.values()), None)
     for config, eps in sorted(by_config.items()):
-        qd = np.vstack([np.column_stack([e.table.column(c).to_numpy() for c in QD]) for e in eps])
+        # every 4th frame: the histograms' shape, at a quarter of the cost
+        qd = np.vstack([np.column_stack([e.table.column(c).to_numpy()[::4] for c in QD]) for e in eps])
         velocity_histograms(qd, config, out / f"{config}_velocity.png")
         if ik is not None:
             q = np.vstack([np.column_stack([e.table.column(c).to_numpy() for c in Q])[::10] for e in eps])
@@ -440,7 +441,13 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         for k, v in e.dropped.items():
             dropped[k] += v
     members: dict[str, dict[str, list[str]]] = {}
+    from concurrent.futures import ThreadPoolExecutor
+
     try:
+        # the plots render in a thread while the Parquet files are written (Arrow releases
+        # the GIL); the figures use matplotlib's object API, no shared pyplot state
+        plotter = ThreadPoolExecutor(max_workers=1)
+        plotting = plotter.submit(_plots, tmp, by_config)
         for config, eps in sorted(by_config.items()):
             split_of = assign_splits([e.id for e in eps], options.split)
             members[config] = {s: sorted(e for e, sp in split_of.items() if sp == s) for s in SPLITS}
@@ -472,7 +479,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                           "mapping": None if mapping is None else {k: (list(v) if isinstance(v, tuple) else v)
                                                                    for k, v in mapping.__dict__.items()}},
         }
-        _plots(tmp, by_config)
+        plotting.result()
+        plotter.shutdown()
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         (tmp / "README.md").write_text(_card(name, version, frames))
         manifest["files"] = {str(f.relative_to(tmp)): _sha256(f) for f in sorted(tmp.rglob("*")) if f.is_file()}
