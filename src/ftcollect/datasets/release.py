@@ -370,17 +370,20 @@ def _size_category(n: int) -> str:
 
 
 def _is_ftcollect_log(path: Path) -> bool:
+    """An ftcollect log (its MCAP header names ftcollect as the writing library), not a bag."""
     if path.name.endswith(".mcap.active"):
         return True                      # ours, cut short by a crash: salvaged when read
     if path.suffix != ".mcap" or not path.is_file():
         return False
-    try:
-        from mcap.reader import make_reader
-
-        with open(path, "rb") as f:
-            return any(m.name == "ftcollect" for m in make_reader(f).iter_metadata())
-    except Exception:  # unreadable: read_log says what to do about it
-        return True
+    with open(path, "rb") as f:
+        head = f.read(256)
+    # magic (8), header record: opcode (1), length (8), profile (u32 + bytes), library (u32 + bytes)
+    if len(head) < 21 or head[8] != 0x01:
+        return True                      # not a readable MCAP: read_log says what to do
+    n = int.from_bytes(head[17:21], "little")
+    start = 21 + n
+    m = int.from_bytes(head[start:start + 4], "little")
+    return head[start + 4:start + 4 + m].startswith(b"ftcollect")
 
 
 def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
