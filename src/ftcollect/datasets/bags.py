@@ -111,7 +111,10 @@ def _stamp(msg, log_time: int, mode: str) -> float:
     return log_time * 1e-9
 
 
-def _clean(t: np.ndarray, v: np.ndarray, name: str, dropped: Counter, repaired: Counter):
+def clean_stream(name: str, t: np.ndarray, v: np.ndarray, dropped: dict, repaired: dict
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """One stream (stamps (k,), values (k, m)) sorted by stamp, with duplicated stamps and
+    non-finite samples dropped; each repair and drop counted under `name`."""
     if len(t) and np.any(np.diff(t) < 0):
         repaired[f"{name}: out-of-order stamps sorted"] += int(np.sum(np.diff(t) < 0))
         order = np.argsort(t, kind="stable")
@@ -181,13 +184,13 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
         raise MappingError(f"{p.name} has no messages on {mapping.joint_states} or {mapping.wrench} (an empty bag)")
     if len(names) != 6:
         raise MappingError(f"{len(names)} joints in {mapping.joint_states}; the frame schema has 6")
-    q_t, q = _clean(np.array(js_t), np.array(js_q), "joint_states", dropped, repaired)
+    q_t, q = clean_stream("joint_states", np.array(js_t), np.array(js_q), dropped, repaired)
     if mapping.current_topic:
-        i_t, i = _clean(np.array(cur_t), np.array(cur_v) * mapping.current_scale, "current", dropped, repaired)
+        i_t, i = clean_stream("current", np.array(cur_t), np.array(cur_v) * mapping.current_scale, dropped, repaired)
     else:
-        i_t, i = _clean(np.array(js_t), np.array(js_i) * mapping.current_scale, "current", dropped, repaired)
+        i_t, i = clean_stream("current", np.array(js_t), np.array(js_i) * mapping.current_scale, dropped, repaired)
     scale = np.array([mapping.force_scale] * 3 + [mapping.torque_scale] * 3)
-    w_t, w = _clean(np.array(ft_t), np.array(ft_v) * scale, "wrench", dropped, repaired)
+    w_t, w = clean_stream("wrench", np.array(ft_t), np.array(ft_v) * scale, dropped, repaired)
     segments = _resample([(q_t, q), (i_t, i), (w_t, w)], mapping, dropped)
     return BagData(path=p, segments=segments, dropped=dropped, repaired=repaired)
 

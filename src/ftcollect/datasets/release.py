@@ -32,7 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ftcollect import __version__
-from ftcollect.datasets.bags import TopicMapping, read_bag
+from ftcollect.datasets.bags import TopicMapping, clean_stream, read_bag
 from ftcollect.datasets.mcap_logs import LogData, ReadError, read_log
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.errors import FtcollectError
@@ -119,25 +119,6 @@ def _salvage(path: Path, dropped: dict[str, int]) -> Path:
     return Path(tmp)
 
 
-def _clean_topic(name: str, times: np.ndarray, values: np.ndarray, dropped: dict[str, int],
-                 repaired: dict[str, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Sorted by stamp, duplicated stamps and non-finite samples dropped; each counted."""
-    if len(times) > 1 and np.any(np.diff(times) < 0):
-        repaired[f"{name}: out-of-order stamps sorted"] += int(np.sum(np.diff(times) < 0))
-        order = np.argsort(times, kind="stable")
-        times, values = times[order], values[order]
-    finite = np.isfinite(values).all(axis=1)
-    if not finite.all():
-        dropped[f"{name}: non-finite sample"] += int((~finite).sum())
-        times, values = times[finite], values[finite]
-    if len(times) > 1:
-        dup = np.concatenate([[False], np.diff(times) == 0])
-        if dup.any():
-            dropped[f"{name}: duplicated stamp"] += int(dup.sum())
-            times, values = times[~dup], values[~dup]
-    return times, values
-
-
 def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episode:
     """One log -> one episode table (derived signals, compensated F/T). A log cut short is
     salvaged first; unsorted, duplicated or non-finite samples are repaired or dropped and
@@ -161,13 +142,13 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     if "/ft_sensor/wrench" not in log.topics:
         raise ReleaseError(f"{path} has no /ft_sensor/wrench: nothing to label frames with")
     js = log.topics["/joint_states"]
-    t, jv = _clean_topic("joint_states", js.time, js.values, dropped, repaired)
+    t, jv = clean_stream("joint_states", js.time, js.values, dropped, repaired)
     streams = {}
     for topic in ("/ft_sensor/wrench", "/sim/external_wrench"):
         data = log.topics.get(topic)
         if data is None:
             continue
-        st, sv = _clean_topic(topic.strip("/"), data.time, data.values, dropped, repaired)
+        st, sv = clean_stream(topic.strip("/"), data.time, data.values, dropped, repaired)
         if not np.array_equal(st, t):
             repaired[f"{topic.strip('/')}: interpolated onto the joint-state stamps"] += len(t)
             sv = np.column_stack([np.interp(t, st, sv[:, k]) for k in range(sv.shape[1])])
