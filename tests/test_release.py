@@ -229,3 +229,13 @@ def test_verify_list_and_publish(release, tmp_path):
     refused = CliRunner().invoke(main, ["publish", str(broken), "--to", str(tmp_path / "public2")])
     assert refused.exit_code != 0 and "does not verify" in refused.output
     assert not (tmp_path / "public2").exists()
+
+
+def test_publishing_to_the_hub_fails_clearly_without_it(release, monkeypatch):
+    from ftcollect.datasets.registry import publish
+
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")           # no Hub from here: the error must say so
+    with pytest.raises(ReleaseError, match="hf://ORG/NAME"):
+        publish(release, "hf://just-a-name")
+    with pytest.raises(ReleaseError, match="publishing to hf://someone/sim failed"):
+        publish(release, "hf://someone/sim")

@@ -91,11 +91,9 @@ def publish(release: str | Path, registry: str | Path) -> Path:
     problems = verify(src)
     if problems:
         raise ReleaseError(f"{src} does not verify: " + "; ".join(problems))
-    if str(registry).startswith("hf://"):
-        raise ReleaseError("publishing to the Hugging Face Hub needs network access and the "
-                           "huggingface_hub package; copy the release directory with "
-                           "`huggingface-cli upload` where the Hub is reachable")
     m = read_manifest(src)
+    if str(registry).startswith("hf://"):
+        return _publish_hub(src, str(registry)[len("hf://"):], m)
     final = Path(registry) / m["name"] / m["version"]
     if final.exists():
         raise ReleaseError(f"{final} exists; a published version never changes")
@@ -111,3 +109,29 @@ def publish(release: str | Path, registry: str | Path) -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return final
+
+
+def _publish_hub(src: Path, repo_id: str, manifest: dict) -> Path:
+    """Upload the release as a dataset repository and tag the commit v<version>. Needs the
+    `hub` extra (huggingface_hub) and a token (HF_TOKEN or `huggingface-cli login`)."""
+    if repo_id.count("/") != 1:
+        raise ReleaseError(f"hf://{repo_id}: give the Hub repository as hf://ORG/NAME")
+    try:
+        from huggingface_hub import HfApi
+    except ImportError as exc:
+        raise ReleaseError("publishing to the Hugging Face Hub needs huggingface_hub: "
+                           "pip install 'ftcollect[hub]'") from exc
+    api = HfApi()
+    tag = f"v{manifest['version']}"
+    try:
+        api.create_repo(repo_id, repo_type="dataset", exist_ok=True)
+        if any(t.name == tag for t in api.list_repo_refs(repo_id, repo_type="dataset").tags):
+            raise ReleaseError(f"hf://{repo_id} already has {tag}; a published version never changes")
+        commit = api.upload_folder(folder_path=str(src), repo_id=repo_id, repo_type="dataset",
+                                   commit_message=f"{manifest['name']} {manifest['version']} (ftcollect)")
+        api.create_tag(repo_id, tag=tag, revision=commit.oid, repo_type="dataset")
+    except ReleaseError:
+        raise
+    except Exception as exc:  # network, authentication, permissions: say which and stop
+        raise ReleaseError(f"publishing to hf://{repo_id} failed: {exc}") from exc
+    return Path(f"hf://{repo_id}@{tag}")
