@@ -130,3 +130,14 @@ def test_bag_errors_name_what_to_pass(bags, tmp_path):
     result = CliRunner().invoke(main, ["convert", str(ros2), "--name", "x", "--version", "0.1.0",
                                        "--out", str(tmp_path)])
     assert result.exit_code != 0 and "pass --mapping" in result.output
+
+
+def test_an_empty_bag_says_so(tmp_path, bags):
+    _, _, mapping_file = bags
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    empty = tmp_path / "empty_bag"
+    with Writer2(empty, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        w.add_connection("/robot/joints", "sensor_msgs/msg/JointState", typestore=ts)
+        w.add_connection("/ati/wrench", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+    with pytest.raises(MappingError, match="an empty bag"):
+        read_bag(empty, TopicMapping.load(mapping_file))
