@@ -11,7 +11,8 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
-	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev]'
+	$(BIN)/pip install --quiet --disable-pip-version-check torch==2.13.0
+	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,train]'
 	touch $@
 
 DEMO := demo-output
@@ -19,10 +20,14 @@ DEMO := demo-output
 demo: $(VENV)/.installed
 	$(BIN)/ftcollect sim-check --seconds 10
 	rm -rf $(DEMO)
-	$(BIN)/ftcollect fsds --ik-class 1 --duration 3m --episode 60s --seed 0 --workers 2 --out $(DEMO)/logs
+	$(BIN)/ftcollect fsds --ik-class 1 --duration 5m --episode 20s --seed 0 --workers 2 --out $(DEMO)/logs
 	$(BIN)/ftcollect info $(DEMO)/logs/fsds_ik1_s0_e0000.mcap
 	$(BIN)/ftcollect convert $(DEMO)/logs --name demo --version 0.1.0 --out $(DEMO)/registry
 	$(BIN)/ftcollect datasets verify $(DEMO)/registry/demo/0.1.0
+	$(BIN)/ftcollect train --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 --model mlp --hidden 256 \
+		--epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256
+	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 \
+		--split test --out $(DEMO)/eval
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest

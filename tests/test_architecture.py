@@ -24,6 +24,7 @@ FORBIDDEN = {
     "schemas": {"sim", "collect", "planners", "control", "cli", "click", "torch"},
     "datasets": {"sim", "collect", "control", "train", "cli", "click", "torch"},
     "mcapfile": {"sim", "collect", "datasets", "planners", "cli", "click", "torch"},
+    "train": {"sim", "collect", "control", "planners", "cli", "click"},
 }
 
 

@@ -12,7 +12,7 @@ from ftcollect.errors import FtcollectError
 
 
 class _Group(click.Group):
-    """Turns every FtcollectError into a one-line message and exit status 2."""
+    """Turns every FtcollectError into a one-line message and exit status 1."""
 
     def invoke(self, ctx: click.Context):
         try:
@@ -263,6 +263,122 @@ def datasets_verify(release: str) -> None:
         raise click.ClickException(f"{release}: {len(problems)} problem(s)")
     click.echo(f"{release}: intact")
 
+
+
+def _torch():
+    try:
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise click.ClickException("training needs torch: pip install torch==2.13.0 && "
+                                   "pip install 'ftcollect[train]'") from exc
+
+
+def _epoch_printer(total: int):
+    def show(e, improved: bool) -> None:
+        bar = "#" * int(20 * e.epoch / total)
+        click.echo(f"  [{bar:<20}] epoch {e.epoch:3d}/{total}  train {e.train_loss:.4f}  "
+                   f"val {e.val_loss:.4f}  {e.seconds:5.1f}s" + ("  best" if improved else ""), err=True)
+    return show
+
+
+_train_options = [
+    click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False),
+                 help="Release directory (registry/NAME/VERSION)."),
+    click.option("--configs", required=True, help="Comma-separated configs, e.g. fsds_ik1,fsds_ik2."),
+    click.option("--epochs", type=click.IntRange(min=1), default=50, show_default=True),
+    click.option("--batch-size", type=click.IntRange(min=1), default=1024, show_default=True),
+    click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=1e-3, show_default=True),
+    click.option("--seed", type=int, default=0, show_default=True),
+    click.option("--patience", type=click.IntRange(min=1), default=8, show_default=True,
+                 help="Epochs without a better validation loss before stopping."),
+    click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True),
+    click.option("--out", required=True, type=click.Path(file_okay=False), help="Run directory to write."),
+]
+
+
+def _with(options):
+    def wrap(f):
+        for option in reversed(options):
+            f = option(f)
+        return f
+    return wrap
+
+
+def _report(result) -> None:
+    best = result.curve[result.best_epoch - 1]
+    click.echo(f"best epoch {result.best_epoch}: validation MSE {best.val_loss:.4f} (normalized), "
+               f"{result.frames_per_second:,.0f} training frames/s")
+    click.echo(f"wrote {result.run_dir}/checkpoint.json, model.pt, curve.png")
+
+
+@main.command("train")
+@_with(_train_options)
+@click.option("--model", "kind", type=click.Choice(["mlp", "lstm", "cnn"]), default="mlp", show_default=True)
+@click.option("--hidden", type=click.IntRange(min=1), default=None,
+              help="Hidden width (MLP 256/512/1024, LSTM 128/256; CNN FC 512).")
+@click.option("--window", type=click.IntRange(min=1), default=None, help="Frames per sample (LSTM/CNN: 100).")
+@click.option("--inputs", default="paper", show_default=True, help="Input set: paper, no-acceleration, current-only.")
+def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, kind, hidden, window,
+              inputs) -> None:
+    """Train an estimator on a release's training split, early-stopped on validation."""
+    _torch()
+    from ftcollect.train.models import ModelConfig
+    from ftcollect.train.trainer import TrainConfig, train
+
+    try:
+        model = ModelConfig.of(kind, hidden, window)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from exc
+    config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device)
+    click.echo(f"training {model.label} on {release} [{configs}]", err=True)
+    _report(train(release, configs, config, out, _epoch_printer(epochs)))
+
+
+@main.command("finetune")
+@click.option("--from", "base", required=True, type=click.Path(exists=True, file_okay=False),
+              help="Run directory of the base model.")
+@_with(_train_options)
+@click.option("--base-share", type=click.FloatRange(0, 1), default=0.0, show_default=True,
+              help="Share of the base model's training data mixed into fine-tuning.")
+def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience, device, out,
+                 base_share) -> None:
+    """Fine-tune a base model on other configs (the paper's base + fine-tune strategy)."""
+    _torch()
+    from ftcollect.train.checkpoint import load_run
+    from ftcollect.train.trainer import TrainConfig, finetune
+
+    run = load_run(base)
+    config = TrainConfig(run.config, run.meta["train"]["inputs"], epochs, batch_size, lr, seed, patience, device)
+    click.echo(f"fine-tuning {run.label} on {release} [{configs}]", err=True)
+    _report(finetune(run, release, configs, config, out, base_share, _epoch_printer(epochs)))
+
+
+@main.command("evaluate")
+@click.option("--model", "models", required=True, multiple=True, type=click.Path(exists=True, file_okay=False),
+              help="Run directory; repeat for several models side by side.")
+@click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--configs", required=True)
+@click.option("--split", type=click.Choice(["train", "validation", "test"]), default="test", show_default=True)
+@click.option("--out", type=click.Path(file_okay=False), default=None,
+              help="Directory for rmse.md, rmse.csv and the episode plot (default: the first model's run).")
+def evaluate_cmd(models, release, configs, split, out) -> None:
+    """Per-axis RMSE (Fx Fy Fz in N, Tx Ty Tz in Nm) of models on a split, paper Table I form."""
+    _torch()
+    from pathlib import Path
+
+    from ftcollect.train.checkpoint import load_run
+    from ftcollect.train.evaluate import evaluate, markdown, plot_episode, write_csv
+
+    runs = [load_run(m) for m in models]
+    scores, estimates, frames = evaluate(runs, release, configs, split)
+    table = markdown(scores)
+    click.echo(table)
+    dest = Path(out) if out else runs[0].path
+    dest.mkdir(parents=True, exist_ok=True)
+    (dest / "rmse.md").write_text(table)
+    write_csv(scores, dest / "rmse.csv")
+    plot_episode(frames, estimates, dest / "estimate_vs_measured.png")
+    click.echo(f"wrote {dest}/rmse.md, rmse.csv, estimate_vs_measured.png")
 
 if __name__ == "__main__":
     main()

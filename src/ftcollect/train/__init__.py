@@ -1,0 +1,1 @@
+"""Training, evaluation and export of the wrench estimators (needs the `train` extra: torch)."""

@@ -1,0 +1,165 @@
+"""Release splits straight into contiguous arrays, with the normalization of the training split.
+
+A release's Parquet columns are read once into one float32 matrix per split; batches are
+index slices of it, never a per-sample `__getitem__`. Episodes stay contiguous and their
+start offsets are kept, so sequence windows can be cut without crossing an episode.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from ftcollect.datasets.registry import read_manifest
+from ftcollect.errors import FtcollectError
+from ftcollect.schemas.frames import CURRENT, FRAME_FORMAT_VERSION, Q, QD, QDD, SCHEMA, WRENCH
+
+# Named input sets; the paper's is current, q, q̇, q̈ of the 6 joints (24 values per frame).
+INPUT_SETS: dict[str, tuple[str, ...]] = {
+    "paper": CURRENT + Q + QD + QDD,
+    "no-acceleration": CURRENT + Q + QD,
+    "current-only": CURRENT,
+}
+TARGET = WRENCH
+
+
+class DataError(FtcollectError):
+    """A release, config or split cannot feed training as asked."""
+
+
+@dataclass(frozen=True)
+class Frames:
+    x: np.ndarray               # (n, n_inputs) float32, raw units
+    y: np.ndarray               # (n, 6) float32: fx fy fz N, tx ty tz Nm
+    starts: np.ndarray          # (n_episodes + 1,) int64 offsets of each episode, last = n
+    episodes: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+
+@dataclass(frozen=True)
+class Normalization:
+    x_mean: np.ndarray
+    x_std: np.ndarray
+    y_mean: np.ndarray
+    y_std: np.ndarray
+
+    @classmethod
+    def of(cls, train: Frames) -> Normalization:
+        """Per-feature mean and standard deviation of the training split (float64 sums)."""
+        x, y = train.x.astype(np.float64), train.y.astype(np.float64)
+        floor = 1e-6   # a constant feature is passed through centred, not divided by zero
+        return cls(x.mean(0), np.maximum(x.std(0), floor), y.mean(0), np.maximum(y.std(0), floor))
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k).tolist() for k in ("x_mean", "x_std", "y_mean", "y_std")}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Normalization:
+        return cls(*(np.asarray(d[k], dtype=np.float64) for k in ("x_mean", "x_std", "y_mean", "y_std")))
+
+
+@dataclass(frozen=True)
+class ReleaseRef:
+    """What a model was trained on: enough to refuse an incompatible release later."""
+    path: str
+    name: str
+    version: str
+    format_version: str
+    manifest_sha256: str
+    configs: tuple[str, ...]
+
+    def as_dict(self) -> dict:
+        return {"path": self.path, "name": self.name, "version": self.version,
+                "format_version": self.format_version, "manifest_sha256": self.manifest_sha256,
+                "configs": list(self.configs)}
+
+
+def release_ref(release: str | Path, configs: tuple[str, ...]) -> ReleaseRef:
+    manifest = read_manifest(release)
+    digest = hashlib.sha256((Path(release) / "manifest.json").read_bytes()).hexdigest()
+    return ReleaseRef(str(release), manifest.get("name", "?"), manifest.get("version", "?"),
+                      manifest.get("format_version", "?"), digest, configs)
+
+
+def parse_configs(text: str | tuple[str, ...]) -> tuple[str, ...]:
+    items = text if isinstance(text, tuple) else tuple(c.strip() for c in text.split(","))
+    items = tuple(c for c in items if c)
+    if not items:
+        raise DataError("no configs given: name one or more, e.g. --configs fsds_ik1,fsds_ik2")
+    return items
+
+
+def check_inputs(release: str | Path, inputs: tuple[str, ...]) -> None:
+    """Refuse a release whose frame format does not carry these inputs with these meanings."""
+    manifest = read_manifest(release)
+    fmt = str(manifest.get("format_version", "?"))
+    if fmt.split(".")[0] != FRAME_FORMAT_VERSION.split(".")[0]:
+        raise DataError(f"{release} has frame format {fmt}; this model reads format "
+                        f"{FRAME_FORMAT_VERSION.split('.')[0]}.x. Convert the logs again with this "
+                        "ftcollect version, or use a model trained on that format")
+    missing = [c for c in inputs + TARGET if c not in SCHEMA.names]
+    if missing:
+        raise DataError(f"inputs {missing} are not columns of frame format {fmt}")
+
+
+def load(release: str | Path, configs: tuple[str, ...], split: str,
+         inputs: tuple[str, ...] = INPUT_SETS["paper"]) -> Frames:
+    """One split of one or more configs as contiguous float32 arrays, episodes kept whole."""
+    root = Path(release)
+    check_inputs(root, inputs)
+    manifest = read_manifest(root)
+    xs: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    starts: list[int] = [0]
+    episodes: list[str] = []
+    for config in configs:
+        if config not in manifest.get("frames", {}):
+            have = ", ".join(sorted(manifest.get("frames", {}))) or "none"
+            raise DataError(f"{root} has no config {config!r}; it has: {have}")
+        files = sorted((root / "data" / config).glob(f"{split}-*.parquet"))
+        if not files:
+            raise DataError(f"{root} config {config} has no {split!r} split "
+                            "(splits are train, validation, test)")
+        for f in files:
+            table = pq.read_table(f, columns=["episode", *inputs, *TARGET])
+            schema_cols = set(table.schema.names)
+            missing = [c for c in (*inputs, *TARGET) if c not in schema_cols]
+            if missing:
+                raise DataError(f"{f} lacks columns {missing}; verify the release "
+                                "(ftcollect datasets verify) or convert again")
+            ep = table.column("episode").combine_chunks()
+            # episodes are written contiguously; find where each begins
+            change = np.flatnonzero(pc.not_equal(ep[1:], ep[:-1]).to_numpy(zero_copy_only=False)) + 1
+            base = starts[-1]
+            for c in change:
+                starts.append(base + int(c))
+            starts.append(base + len(table))
+            bounds = [0, *change.tolist()]
+            episodes.extend(f"{config}/{ep[int(b)].as_py()}" for b in bounds if len(table))
+            xs.append(np.column_stack([table.column(c).to_numpy() for c in inputs]).astype(np.float32))
+            ys.append(np.column_stack([table.column(c).to_numpy() for c in TARGET]).astype(np.float32))
+    x = np.ascontiguousarray(np.concatenate(xs))
+    y = np.ascontiguousarray(np.concatenate(ys))
+    if len(x) == 0:
+        raise DataError(f"{root} {configs} {split} split holds no frames")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise DataError(f"{root} {configs} {split} holds non-finite values; verify the release")
+    return Frames(x, y, np.unique(np.asarray(starts, dtype=np.int64)), tuple(episodes))
+
+
+def window_ends(frames: Frames, length: int) -> np.ndarray:
+    """Indices of frames that end a full window of `length` frames inside one episode."""
+    if length <= 1:
+        return np.arange(len(frames), dtype=np.int64)
+    parts = [np.arange(a + length - 1, b, dtype=np.int64)
+             for a, b in zip(frames.starts[:-1], frames.starts[1:]) if b - a >= length]
+    if not parts:
+        raise DataError(f"no episode is {length} frames long; use shorter windows or longer episodes")
+    return np.concatenate(parts)

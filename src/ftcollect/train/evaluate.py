@@ -1,0 +1,106 @@
+"""Per-axis RMSE of estimators on a release split, in the paper's Table I form.
+
+Each model is scored on the frames where it can estimate (sequence models need a full
+window inside the episode); the mean predictor (the training split's mean wrench) is the
+floor every model must beat.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ftcollect.schemas.frames import AXES
+from ftcollect.train.checkpoint import Run
+from ftcollect.train.data import Frames, load, parse_configs, window_ends
+
+HEADER = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
+
+
+@dataclass
+class Score:
+    label: str
+    rmse: np.ndarray            # (6,) N, N, N, Nm, Nm, Nm
+    frames: int
+
+
+def predict(run: Run, frames: Frames, batch_size: int = 8192) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, wrench estimates) over the frames `run` can estimate."""
+    ends = window_ends(frames, run.config.window)
+    x = torch.from_numpy(frames.x)
+    offsets = torch.arange(-(run.config.window - 1), 1)
+    out = []
+    with torch.no_grad():
+        for start in range(0, len(ends), batch_size):
+            idx = torch.from_numpy(ends[start:start + batch_size])
+            batch = x[idx] if run.config.window == 1 else x[idx[:, None] + offsets]
+            out.append(run.estimator(batch).numpy())
+    return ends, np.concatenate(out).astype(np.float64)
+
+
+def rmse(estimate: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean((estimate - measured.astype(np.float64)) ** 2, axis=0))
+
+
+def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], split: str = "test"
+             ) -> tuple[list[Score], dict[str, tuple[np.ndarray, np.ndarray]], Frames]:
+    names = parse_configs(configs)
+    for run in runs:
+        run.check_release(release)
+    inputs = runs[0].inputs
+    if any(r.inputs != inputs for r in runs):
+        raise ValueError("models with different input sets cannot share one table; evaluate them apart")
+    frames = load(release, names, split, inputs)
+    baseline = runs[0].normalization.y_mean
+    scores = [Score("mean of training split", rmse(np.broadcast_to(baseline, frames.y.shape), frames.y),
+                    len(frames))]
+    estimates = {}
+    for run in runs:
+        idx, est = predict(run, frames)
+        scores.append(Score(run.label, rmse(est, frames.y[idx]), len(idx)))
+        estimates[run.label] = (idx, est)
+    return scores, estimates, frames
+
+
+def markdown(scores: list[Score]) -> str:
+    lines = ["| Model | " + " | ".join(f"{h} ({'N' if h[0] == 'F' else 'Nm'})" for h in HEADER) + " | frames |",
+             "|---|" + "---:|" * (len(HEADER) + 1)]
+    for s in scores:
+        lines.append(f"| {s.label} | " + " | ".join(f"{v:.3f}" for v in s.rmse) + f" | {s.frames} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(scores: list[Score], path: Path) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["model", *(f"rmse_{a}" for a in AXES), "frames"])
+        for s in scores:
+            w.writerow([s.label, *(f"{v:.6g}" for v in s.rmse), s.frames])
+
+
+def plot_episode(frames: Frames, estimates: dict[str, tuple[np.ndarray, np.ndarray]], path: Path,
+                 episode: int = 0, dt: float = 0.01) -> None:
+    """Estimated vs measured wrench over one test episode, one panel per axis."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a, b = int(frames.starts[episode]), int(frames.starts[episode + 1])
+    fig, axes = plt.subplots(6, 1, figsize=(9, 11), sharex=True)
+    t = (np.arange(a, b) - a) * dt
+    for k, ax in enumerate(axes):
+        ax.plot(t, frames.y[a:b, k], color="black", lw=1.0, label="F/T sensor")
+        for label, (idx, est) in estimates.items():
+            sel = (idx >= a) & (idx < b)
+            ax.plot((idx[sel] - a) * dt, est[sel, k], lw=0.8, label=label)
+        ax.set_ylabel(f"{HEADER[k]} ({'N' if k < 3 else 'Nm'})")
+    axes[0].set_title(f"estimate vs measurement: {frames.episodes[episode]}")
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

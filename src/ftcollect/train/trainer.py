@@ -1,0 +1,232 @@
+"""Train an estimator on a release: Adam on MSE of the normalized wrench, early stopping on
+the validation split, the best epoch kept.
+
+Batches are index slices of tensors that hold the whole split (windows are gathered from
+their end indices), so the loop costs what the model costs. Deterministic on CPU from the
+seed: same seed, same weights.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from ftcollect.errors import FtcollectError
+from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, load, parse_configs,
+                                  release_ref, window_ends)
+from ftcollect.train.models import Estimator, ModelConfig, build
+
+CHECKPOINT_VERSION = 1
+
+
+class TrainError(FtcollectError):
+    """Training cannot run as asked."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    model: ModelConfig = ModelConfig()
+    inputs: str = "paper"
+    epochs: int = 50
+    batch_size: int = 1024
+    lr: float = 1e-3
+    seed: int = 0
+    patience: int = 8            # epochs without a better validation loss before stopping
+    device: str = "auto"
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d["model"] = self.model.as_dict()
+        return d
+
+
+@dataclass
+class Epoch:
+    epoch: int
+    train_loss: float
+    val_loss: float
+    seconds: float
+
+
+@dataclass
+class RunResult:
+    run_dir: Path
+    best_epoch: int
+    best_val_loss: float
+    curve: list[Epoch] = field(default_factory=list)
+    frames_per_second: float = 0.0
+
+
+def pick_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise TrainError("--device cuda asked for, but torch sees no CUDA device; use --device cpu or auto")
+    if name not in ("cpu", "cuda"):
+        raise TrainError(f"device {name!r}: use auto, cpu or cuda")
+    return torch.device(name)
+
+
+class Tensors:
+    """A split on the device, normalized, with the indices that end a usable sample."""
+
+    def __init__(self, frames: Frames, norm: Normalization, window: int, device: torch.device) -> None:
+        self.x = torch.from_numpy(((frames.x - norm.x_mean) / norm.x_std).astype(np.float32)).to(device)
+        self.y = torch.from_numpy(((frames.y - norm.y_mean) / norm.y_std).astype(np.float32)).to(device)
+        self.ends = torch.from_numpy(window_ends(frames, window)).to(device)
+        self.window = window
+        self._offsets = torch.arange(-(window - 1), 1, device=device)
+
+    def __len__(self) -> int:
+        return len(self.ends)
+
+    def batch(self, ends: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.window == 1:
+            return self.x[ends], self.y[ends]
+        return self.x[ends[:, None] + self._offsets], self.y[ends]
+
+
+def evaluate_loss(net: nn.Module, data: Tensors, batch_size: int = 8192) -> float:
+    net.eval()
+    total, n = 0.0, 0
+    with torch.no_grad():
+        for start in range(0, len(data), batch_size):
+            x, y = data.batch(data.ends[start:start + batch_size])
+            total += float(((net(x) - y) ** 2).sum())
+            n += y.numel()
+    return total / max(n, 1)
+
+
+def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig, device: torch.device,
+        progress: Callable[[Epoch, bool], None] | None = None) -> tuple[dict, list[Epoch], float]:
+    """Adam + MSE with early stopping; returns (best state_dict, curve, training frames/s)."""
+    opt = torch.optim.Adam(net.parameters(), lr=config.lr)
+    gen = torch.Generator(device="cpu").manual_seed(config.seed)
+    best, best_state, stale, curve = math.inf, None, 0, []
+    seen, busy = 0, 0.0
+    for epoch in range(1, config.epochs + 1):
+        t0 = time.perf_counter()
+        net.train()
+        order = train.ends[torch.randperm(len(train), generator=gen).to(train.ends.device)]
+        total = 0.0
+        for start in range(0, len(order), config.batch_size):
+            x, y = train.batch(order[start:start + config.batch_size])
+            loss = nn.functional.mse_loss(net(x), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(y)
+        busy += time.perf_counter() - t0
+        seen += len(order)
+        val_loss = evaluate_loss(net, val)
+        row = Epoch(epoch, total / len(order), val_loss, time.perf_counter() - t0)
+        curve.append(row)
+        improved = val_loss < best
+        if improved:
+            best, stale = val_loss, 0
+            best_state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        else:
+            stale += 1
+        if progress:
+            progress(row, improved)
+        if stale >= config.patience:
+            break
+    assert best_state is not None
+    return best_state, curve, seen / busy if busy else 0.0
+
+
+def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
+          progress: Callable[[Epoch, bool], None] | None = None,
+          init: dict | None = None, extra: Frames | None = None) -> RunResult:
+    """Train on `configs` of `release`; write the run (checkpoint, curve) to `out`."""
+    if config.inputs not in INPUT_SETS:
+        raise TrainError(f"input set {config.inputs!r} is not one of {', '.join(INPUT_SETS)}")
+    inputs = INPUT_SETS[config.inputs]
+    names = parse_configs(configs)
+    device = pick_device(config.device)
+    torch.manual_seed(config.seed)
+    train_frames = load(release, names, "train", inputs)
+    if extra is not None:
+        train_frames = concat(train_frames, extra)
+    val_frames = load(release, names, "validation", inputs)
+    norm = Normalization.from_dict(init["normalization"]) if init else Normalization.of(train_frames)
+    window = config.model.window
+    train_t = Tensors(train_frames, norm, window, device)
+    val_t = Tensors(val_frames, norm, window, device)
+    net = build(config.model, len(inputs), len(TARGET)).to(device)
+    if init:
+        net.load_state_dict(init["state"])
+    best_state, curve, fps = fit(net, train_t, val_t, config, device, progress)
+    net.load_state_dict(best_state)
+    best = min(curve, key=lambda e: e.val_loss)
+    run = Path(out)
+    run.mkdir(parents=True, exist_ok=True)
+    estimator = Estimator(net.cpu(), norm.x_mean, norm.x_std, norm.y_mean, norm.y_std)
+    torch.save(estimator.state_dict(), run / "model.pt")
+    meta = {
+        "checkpoint_version": CHECKPOINT_VERSION,
+        "model": config.model.as_dict(),
+        "train": config.as_dict(),
+        "inputs": list(inputs),
+        "target": list(TARGET),
+        "normalization": norm.as_dict(),
+        "dataset": release_ref(release, names).as_dict(),
+        "frames": {"train": len(train_frames), "validation": len(val_frames)},
+        "seed": config.seed,
+        "best_epoch": best.epoch,
+        "metrics": {"val_mse_normalized": best.val_loss, "train_frames_per_second": fps},
+        "curve": [asdict(e) for e in curve],
+        "torch": torch.__version__,
+    }
+    if init:
+        meta["finetuned_from"] = init.get("source")
+    (run / "checkpoint.json").write_text(json.dumps(meta, indent=2) + "\n")
+    plot_curve(curve, run / "curve.png", config.model.label)
+    return RunResult(run, best.epoch, best.val_loss, curve, fps)
+
+
+def concat(a: Frames, b: Frames) -> Frames:
+    return Frames(np.concatenate([a.x, b.x]), np.concatenate([a.y, b.y]),
+                  np.concatenate([a.starts, b.starts[1:] + len(a)]), a.episodes + b.episodes)
+
+
+def plot_curve(curve: list[Epoch], path: Path, title: str) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.semilogy([e.epoch for e in curve], [e.train_loss for e in curve], label="train")
+    ax.semilogy([e.epoch for e in curve], [e.val_loss for e in curve], label="validation")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE (normalized)")
+    ax.set_title(title)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def finetune(run, release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
+             base_share: float = 0.0, progress: Callable[[Epoch, bool], None] | None = None) -> RunResult:
+    """Start from a trained run (its weights and normalization) and train on other configs,
+    optionally mixing in the first `base_share` of the base run's training episodes."""
+    extra = None
+    if base_share > 0:
+        ref = run.meta["dataset"]
+        base = load(ref["path"], tuple(ref["configs"]), "train", tuple(run.inputs))
+        keep = max(1, round(base_share * (len(base.starts) - 1)))
+        end = int(base.starts[keep])
+        extra = Frames(base.x[:end], base.y[:end], base.starts[:keep + 1], base.episodes[:keep])
+    state = {k.removeprefix("net."): v for k, v in run.estimator.state_dict().items() if k.startswith("net.")}
+    init = {"normalization": run.meta["normalization"], "state": state,
+            "source": {"run": str(run.path), "dataset": run.meta["dataset"], "base_share": base_share}}
+    return train(release, configs, config, out, progress, init=init, extra=extra)

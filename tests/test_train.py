@@ -1,0 +1,142 @@
+"""Release -> trained estimator: it learns the wrench, from training statistics only,
+reproducibly, and refuses data it was not trained for."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from click.testing import CliRunner
+
+from ftcollect.cli import main
+from ftcollect.collect.fsds import FsdsConfig, collect_fsds
+from ftcollect.schemas.frames import WRENCH
+from ftcollect.sim.backend import sim_backend
+from ftcollect.train.checkpoint import CheckpointError, load_run
+from ftcollect.train.data import INPUT_SETS, DataError, load, window_ends
+from ftcollect.train.evaluate import evaluate
+from ftcollect.train.models import ModelConfig
+from ftcollect.train.trainer import TrainConfig, finetune, train
+
+
+@pytest.fixture(scope="module")
+def release(tmp_path_factory) -> Path:
+    logs = tmp_path_factory.mktemp("logs")
+    collect_fsds(FsdsConfig(ik_class=1, frames=20000, episode_frames=1000, seed=5), logs, sim_backend, workers=2)
+    collect_fsds(FsdsConfig(ik_class=2, frames=6000, episode_frames=1000, seed=6), logs, sim_backend, workers=2)
+    registry = tmp_path_factory.mktemp("registry")
+    result = CliRunner().invoke(main, ["convert", str(logs), "--name", "sim", "--version", "1.0.0",
+                                       "--out", str(registry)])
+    assert result.exit_code == 0, result.output
+    return registry / "sim" / "1.0.0"
+
+
+@pytest.fixture(scope="module")
+def mlp_run(release, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("runs") / "mlp256"
+    result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1",
+                                       "--model", "mlp", "--hidden", "256", "--epochs", "30",
+                                       "--batch-size", "256", "--seed", "0", "--device", "cpu",
+                                       "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "best epoch" in result.output
+    return out
+
+
+def _split(release: Path, config: str, split: str) -> pd.DataFrame:
+    return pd.concat([pd.read_parquet(p) for p in sorted((release / "data" / config).glob(f"{split}-*.parquet"))])
+
+
+def test_mlp_beats_the_mean_predictor_on_every_axis(mlp_run, release):
+    run = load_run(mlp_run)
+    scores, _, _ = evaluate([run], release, "fsds_ik1", "validation")
+    mean, mlp = scores[0].rmse, scores[1].rmse
+    ratio = mlp / mean
+    assert (ratio[:3] < 0.5).all(), ratio      # forces: at least 2x better than the mean
+    assert (ratio[3:] < 0.8).all(), ratio      # torques too, on every axis
+    # the baseline really is the training mean, scored in newtons against the F/T column
+    val = _split(release, "fsds_ik1", "validation")
+    train_mean = _split(release, "fsds_ik1", "train")[list(WRENCH)].mean().to_numpy()
+    expected = np.sqrt(((val[list(WRENCH)].to_numpy() - train_mean) ** 2).mean(axis=0))
+    np.testing.assert_allclose(mean, expected, rtol=1e-5)
+    meta = json.loads((mlp_run / "checkpoint.json").read_text())
+    assert meta["dataset"]["name"] == "sim" and meta["dataset"]["version"] == "1.0.0"
+    assert meta["inputs"] == list(INPUT_SETS["paper"]) and len(meta["curve"]) >= 1
+    assert (mlp_run / "curve.png").stat().st_size > 0
+
+
+def test_normalization_comes_from_the_training_split_only(mlp_run, release):
+    norm = load_run(mlp_run).normalization
+    cols = list(INPUT_SETS["paper"])
+    train_df = _split(release, "fsds_ik1", "train")
+    everything = pd.concat([train_df, _split(release, "fsds_ik1", "validation"), _split(release, "fsds_ik1", "test")])
+    np.testing.assert_allclose(norm.x_mean, train_df[cols].mean().to_numpy(), rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(norm.x_std, train_df[cols].std(ddof=0).to_numpy(), rtol=1e-3, atol=1e-6)
+    np.testing.assert_allclose(norm.y_mean, train_df[list(WRENCH)].mean().to_numpy(), rtol=1e-4, atol=1e-6)
+    assert not np.allclose(norm.y_mean, everything[list(WRENCH)].mean().to_numpy(), rtol=1e-3)
+
+
+def test_windows_never_cross_an_episode(release):
+    frames = load(release, ("fsds_ik1", "fsds_ik2"), "train")
+    episode = pd.concat([_split(release, c, "train") for c in ("fsds_ik1", "fsds_ik2")])["episode"].to_numpy()
+    assert len(episode) == len(frames)
+    ends = window_ends(frames, 100)
+    assert (episode[ends] == episode[ends - 99]).all()
+    lengths = pd.Series(episode).groupby(episode, sort=False).size().to_numpy()
+    assert len(ends) == int(np.maximum(lengths - 99, 0).sum())
+    # x rows are the Parquet rows, in order
+    np.testing.assert_array_equal(frames.x[:, 0], pd.concat(
+        [_split(release, c, "train") for c in ("fsds_ik1", "fsds_ik2")])["i1"].to_numpy(np.float32))
+
+
+def test_same_seed_same_weights(release, tmp_path):
+    config = TrainConfig(ModelConfig("mlp", 64), epochs=2, batch_size=512, seed=3, device="cpu")
+    for name in ("a", "b"):
+        train(release, "fsds_ik1", config, tmp_path / name)
+    train(release, "fsds_ik1", TrainConfig(ModelConfig("mlp", 64), epochs=2, batch_size=512, seed=4,
+                                           device="cpu"), tmp_path / "c")
+    a, b, c = (torch.load(tmp_path / n / "model.pt", weights_only=True) for n in "abc")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not all(torch.equal(a[k], c[k]) for k in a)
+
+
+def test_a_release_with_another_input_schema_is_refused(mlp_run, release, tmp_path):
+    other = tmp_path / "sim" / "2.0.0"
+    shutil.copytree(release, other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["format_version"] = "2.0.0"
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    result = CliRunner().invoke(main, ["evaluate", "--model", str(mlp_run), "--data", str(other),
+                                       "--configs", "fsds_ik1", "--out", str(tmp_path / "eval")])
+    assert result.exit_code == 1
+    assert "trained on frame format 1.0.0" in result.output and "Train or fine-tune" in result.output
+    with pytest.raises(CheckpointError):
+        load_run(mlp_run).check_release(other)
+    # a compatible release (same format, another version) evaluates
+    compatible = tmp_path / "sim" / "1.1.0"
+    shutil.copytree(release, compatible)
+    result = CliRunner().invoke(main, ["evaluate", "--model", str(mlp_run), "--data", str(compatible),
+                                       "--configs", "fsds_ik1", "--out", str(tmp_path / "eval")])
+    assert result.exit_code == 0, result.output
+    assert "| Fx (N) |" in result.output.replace("Model | ", "")
+    assert (tmp_path / "eval" / "rmse.csv").read_text().startswith("model,rmse_fx")
+    assert (tmp_path / "eval" / "estimate_vs_measured.png").stat().st_size > 0
+    with pytest.raises(DataError, match="no config 'csds_ik1'"):
+        load(release, ("csds_ik1",), "train")
+
+
+def test_finetuning_on_another_class_beats_the_base_model_there(mlp_run, release, tmp_path):
+    base = load_run(mlp_run)
+    config = TrainConfig(base.config, epochs=10, batch_size=256, lr=3e-4, seed=0, device="cpu")
+    result = finetune(base, release, "fsds_ik2", config, tmp_path / "ft", base_share=0.2)
+    tuned = load_run(result.run_dir)
+    assert tuned.meta["finetuned_from"]["run"] == str(mlp_run)
+    assert tuned.meta["frames"]["train"] > len(load(release, ("fsds_ik2",), "train"))  # base data mixed in
+    np.testing.assert_allclose(tuned.normalization.x_mean, base.normalization.x_mean)
+    scores, _, _ = evaluate([base, tuned], release, "fsds_ik2", "validation")
+    assert (scores[2].rmse[:3] < scores[1].rmse[:3]).all(), [s.rmse for s in scores]
