@@ -12,7 +12,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet --disable-pip-version-check torch==2.13.0
-	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,train]'
+	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,train,onnx]'
 	touch $@
 
 DEMO := demo-output
@@ -28,6 +28,7 @@ demo: $(VENV)/.installed
 		--epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256
 	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 \
 		--split test --out $(DEMO)/eval
+	$(BIN)/ftcollect export --model $(DEMO)/runs/mlp256 --format onnx
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest

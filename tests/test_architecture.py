@@ -25,6 +25,7 @@ FORBIDDEN = {
     "datasets": {"sim", "collect", "control", "train", "cli", "click", "torch"},
     "mcapfile": {"sim", "collect", "datasets", "planners", "cli", "click", "torch"},
     "train": {"sim", "collect", "control", "planners", "cli", "click"},
+    "estimators": {"sim", "collect", "control", "planners", "train", "cli", "click"},
 }
 
 

@@ -140,3 +140,53 @@ def test_finetuning_on_another_class_beats_the_base_model_there(mlp_run, release
     np.testing.assert_allclose(tuned.normalization.x_mean, base.normalization.x_mean)
     scores, _, _ = evaluate([base, tuned], release, "fsds_ik2", "validation")
     assert (scores[2].rmse[:3] < scores[1].rmse[:3]).all(), [s.rmse for s in scores]
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm", "cnn"])
+def test_exports_reproduce_the_in_process_model(kind, release, tmp_path):
+    from ftcollect.estimators import Estimator
+    from ftcollect.train.export import export
+
+    model = ModelConfig.of(kind, 32 if kind != "cnn" else 64, 20 if kind != "mlp" else None)
+    train(release, "fsds_ik1", TrainConfig(model, epochs=1, batch_size=512, device="cpu"), tmp_path / kind)
+    run = load_run(tmp_path / kind)
+    frames = load(release, ("fsds_ik1",), "test")
+    x = frames.x[:60]
+    with torch.no_grad():
+        if kind == "mlp":
+            ref = run.estimator(torch.from_numpy(x)).numpy()
+        elif kind == "lstm":   # the whole sequence at once vs the export's carried state, frame by frame
+            net, est = run.estimator.net, run.estimator
+            seq, _ = net.lstm(net.fc_in((torch.from_numpy(x) - est.x_mean) / est.x_std)[None])
+            ref = (net.fc_out(seq[0]) * est.y_std + est.y_mean).numpy()
+        else:                  # the last full window
+            ref = run.estimator(torch.from_numpy(x[None, -model.window:])).numpy()
+    for fmt in ("torchscript", "onnx"):
+        estimator = Estimator(export(run, fmt, tmp_path / f"{kind}_{fmt}" / "estimator"
+                                     f"{'.pt' if fmt == 'torchscript' else '.onnx'}"))
+        out = np.array([estimator.predict(row) for row in x])
+        if kind == "cnn":
+            out = out[-1:]
+        np.testing.assert_allclose(out, ref, atol=1e-5 * max(1.0, float(np.abs(ref).max())), rtol=0)
+
+
+def test_online_estimator_derives_the_training_inputs_from_raw_states(mlp_run, release):
+    """Raw q and currents, one tick at a time, give the model the q̇, q̈ the release holds."""
+    from ftcollect.estimators import Estimator
+    from ftcollect.train.export import export
+
+    path = export(load_run(mlp_run), "onnx")
+    estimator = Estimator(path, threads=1)
+    episode = _split(release, "fsds_ik1", "test")
+    episode = episode[episode["episode"] == episode["episode"].iloc[0]].iloc[:400]
+    q = episode[[f"q{j}" for j in range(1, 7)]].to_numpy()
+    current = episode[[f"i{j}" for j in range(1, 7)]].to_numpy()
+    online = np.array([estimator.features(qk, ik) for qk, ik in zip(q, current)])
+    np.testing.assert_allclose(online, episode[list(INPUT_SETS["paper"])].to_numpy(np.float32),
+                               rtol=1e-4, atol=1e-3)
+    estimator.reset()
+    wrench = np.array([estimator.step(qk, ik) for qk, ik in zip(q, current)])
+    with torch.no_grad():
+        ref = load_run(mlp_run).estimator(torch.from_numpy(
+            episode[list(INPUT_SETS["paper"])].to_numpy(np.float32).copy())).numpy()
+    assert np.abs(wrench - ref).max() < 0.05   # N / Nm: float32 rounding of derived inputs only

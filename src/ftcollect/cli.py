@@ -380,5 +380,20 @@ def evaluate_cmd(models, release, configs, split, out) -> None:
     plot_episode(frames, estimates, dest / "estimate_vs_measured.png")
     click.echo(f"wrote {dest}/rmse.md, rmse.csv, estimate_vs_measured.png")
 
+
+@main.command("export")
+@click.option("--model", "run_dir", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["torchscript", "onnx"]), default="onnx", show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), default=None,
+              help="Artefact path (default: RUN_DIR/estimator.pt or .onnx); a .json sidecar goes beside it.")
+def export_cmd(run_dir: str, fmt: str, out: str | None) -> None:
+    """A standalone estimator (normalization inside: raw inputs in, N and Nm out)."""
+    _torch()
+    from ftcollect.train.checkpoint import load_run
+    from ftcollect.train.export import export
+
+    path = export(load_run(run_dir), fmt, out)
+    click.echo(f"wrote {path} and {path.with_suffix('.json').name}; run it with ftcollect.estimators.Estimator")
+
 if __name__ == "__main__":
     main()

@@ -184,6 +184,7 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
         "best_epoch": best.epoch,
         "metrics": {"val_mse_normalized": best.val_loss, "train_frames_per_second": fps},
         "curve": [asdict(e) for e in curve],
+        "signals": signal_settings(release, names),
         "torch": torch.__version__,
     }
     if init:
@@ -191,6 +192,20 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
     (run / "checkpoint.json").write_text(json.dumps(meta, indent=2) + "\n")
     plot_curve(curve, run / "curve.png", config.model.label)
     return RunResult(run, best.epoch, best.val_loss, curve, fps)
+
+
+def signal_settings(release: str | Path, configs: tuple[str, ...]) -> dict:
+    """The frame period and derivative filter the release was made with: what an online
+    estimator must reproduce to feed the model the same q̇, q̈."""
+    import pyarrow.parquet as pq
+
+    from ftcollect.datasets.registry import read_manifest
+
+    manifest = read_manifest(release)
+    first = sorted((Path(release) / "data" / configs[0]).glob("train-*.parquet"))[0]
+    t = pq.read_table(first, columns=["time"]).column("time").to_numpy()[:2000]
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
+    return {"period": period, "derivative": manifest.get("converter", {}).get("derivative", {})}
 
 
 def concat(a: Frames, b: Frames) -> Frames:

@@ -1,0 +1,116 @@
+"""The online wrench estimator: raw joint positions and currents in, newtons out.
+
+It loads an artefact written by `ftcollect export` (TorchScript needs torch; ONNX needs
+onnxruntime, not torch) and its JSON sidecar. Each control tick, `step(q, current)` derives
+q̇ and q̈ with the same `Differentiator` the converter used for the training data (same
+period, same filter), assembles the inputs in the order the model was trained on and runs
+the network: the MLP on the frame, the LSTM one step with its state carried, the CNN on
+the last `window` frames (until the window fills, the first frame stands in for the
+missing past).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftcollect.datasets.signals import DerivativeFilter, Differentiator
+from ftcollect.errors import FtcollectError
+
+
+class EstimatorError(FtcollectError):
+    """An exported estimator cannot be loaded or fed as asked."""
+
+
+class Estimator:
+    def __init__(self, path: str | Path, threads: int = 1) -> None:
+        self.path = Path(path)
+        try:
+            self.meta: dict[str, Any] = json.loads(self.path.with_suffix(".json").read_text())
+        except OSError as exc:
+            raise EstimatorError(f"{self.path}: no sidecar {self.path.with_suffix('.json').name}; "
+                                 "export the run again with `ftcollect export`") from exc
+        self.kind: str = self.meta["kind"]
+        self.inputs: tuple[str, ...] = tuple(self.meta["inputs"])
+        self.window: int = int(self.meta["window"])
+        self.hidden: int = int(self.meta["hidden"])
+        signals = self.meta.get("signals") or {}
+        self.period: float = float(signals.get("period", 0.01))
+        self.filter = DerivativeFilter(**signals["derivative"]) if signals.get("derivative") else DerivativeFilter()
+        self._run = self._load_onnx(threads) if self.path.suffix == ".onnx" else self._load_torchscript(threads)
+        self.reset()
+
+    # ---- backends: one function (inputs as float32 arrays) -> outputs as arrays
+    def _load_torchscript(self, threads: int):
+        try:
+            import torch
+        except ImportError as exc:
+            raise EstimatorError("a TorchScript estimator needs torch; export ONNX to run without it") from exc
+        torch.set_num_threads(threads)
+        with warnings.catch_warnings():   # torch 2.13 deprecates TorchScript in favour of torch.export
+            warnings.simplefilter("ignore", DeprecationWarning)
+            module = torch.jit.load(str(self.path), map_location="cpu").eval()
+
+        def run(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+            with torch.inference_mode():
+                out = module(*(torch.from_numpy(a) for a in arrays))
+            return tuple(o.numpy() for o in out) if isinstance(out, tuple) else (out.numpy(),)
+        return run
+
+    def _load_onnx(self, threads: int):
+        try:
+            import onnxruntime as ort
+        except ImportError as exc:
+            raise EstimatorError("an ONNX estimator needs onnxruntime: pip install 'ftcollect[onnx]'") from exc
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+        session = ort.InferenceSession(str(self.path), options, providers=["CPUExecutionProvider"])
+        names = [i.name for i in session.get_inputs()]
+
+        def run(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+            return tuple(session.run(None, dict(zip(names, arrays))))
+        return run
+
+    def reset(self) -> None:
+        """Forget the past: derivatives at rest, LSTM state zero, CNN window empty."""
+        self._diff = Differentiator(self.period, 6, self.filter)
+        self._h = np.zeros((2, 1, self.hidden), np.float32)
+        self._c = np.zeros((2, 1, self.hidden), np.float32)
+        self._frames: deque[np.ndarray] = deque(maxlen=self.window)
+
+    def features(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """One frame of model inputs, in training order, from raw q (rad) and currents (A)."""
+        q = np.asarray(q, dtype=float)
+        current = np.asarray(current, dtype=float)
+        if q.shape != (6,) or current.shape != (6,):
+            raise EstimatorError(f"step() takes 6 joint positions and 6 currents, got {q.shape} and {current.shape}")
+        qd, qdd = self._diff.step(q)
+        values = {"q": q, "qd": qd, "qdd": qdd, "i": current}
+        return np.array([values[name.rstrip("0123456789")][int(name[-1]) - 1] for name in self.inputs],
+                        dtype=np.float32)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        """One frame of raw model inputs (n_inputs,) -> wrench (6,): fx fy fz N, tx ty tz Nm."""
+        x = np.asarray(x, dtype=np.float32).reshape(1, -1)
+        if x.shape[1] != len(self.inputs):
+            raise EstimatorError(f"the model takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
+                                 f"got {x.shape[1]}")
+        if self.kind == "lstm":
+            y, self._h, self._c = self._run(x, self._h, self._c)
+            return y[0]
+        if self.kind == "cnn":
+            if not self._frames:
+                self._frames.extend([x[0]] * self.window)
+            self._frames.append(x[0])
+            return self._run(np.stack(self._frames)[None])[0][0]
+        return self._run(x)[0][0]
+
+    def step(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
+        """One control tick: raw joint positions (rad) and motor currents (A) -> wrench."""
+        return self.predict(self.features(q, current))
