@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import warnings
-from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -82,7 +81,10 @@ class Estimator:
         self._diff = Differentiator(self.period, 6, self.filter)
         self._h = np.zeros((2, 1, self.hidden), np.float32)
         self._c = np.zeros((2, 1, self.hidden), np.float32)
-        self._frames: deque[np.ndarray] = deque(maxlen=self.window)
+        # the CNN window as a doubled buffer: each frame is written twice, so the last
+        # `window` frames are always one contiguous slice (no copy of the window per tick)
+        self._buf = np.zeros((1, 2 * self.window, len(self.inputs)), np.float32)
+        self._pos = -1
 
     def features(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
         """One frame of model inputs, in training order, from raw q (rad) and currents (A)."""
@@ -105,10 +107,13 @@ class Estimator:
             y, self._h, self._c = self._run(x, self._h, self._c)
             return y[0]
         if self.kind == "cnn":
-            if not self._frames:
-                self._frames.extend([x[0]] * self.window)
-            self._frames.append(x[0])
-            return self._run(np.stack(self._frames)[None])[0][0]
+            w = self.window
+            if self._pos < 0:
+                self._buf[0] = x[0]
+                self._pos = 0
+            self._pos = (self._pos + 1) % w
+            self._buf[0, self._pos] = self._buf[0, self._pos + w] = x[0]
+            return self._run(self._buf[:, self._pos + 1:self._pos + 1 + w])[0][0]
         return self._run(x)[0][0]
 
     def step(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
