@@ -190,3 +190,15 @@ def test_online_estimator_derives_the_training_inputs_from_raw_states(mlp_run, r
         ref = load_run(mlp_run).estimator(torch.from_numpy(
             episode[list(INPUT_SETS["paper"])].to_numpy(np.float32).copy())).numpy()
     assert np.abs(wrench - ref).max() < 0.05   # N / Nm: float32 rounding of derived inputs only
+
+
+def test_sequence_models_train_from_the_cli_on_a_share_of_the_windows(release, tmp_path):
+    result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik2", "--model", "lstm",
+                                       "--hidden", "16", "--window", "30", "--epochs", "2", "--batch-size", "128",
+                                       "--device", "cpu", "--out", str(tmp_path / "lstm")])
+    assert result.exit_code == 0, result.output
+    meta = json.loads((tmp_path / "lstm" / "checkpoint.json").read_text())
+    assert meta["train"]["stride"] == 10 and meta["model"] == {"kind": "lstm", "hidden": 16, "window": 30}
+    result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1", "--model", "mlp",
+                                       "--window", "5", "--out", str(tmp_path / "bad")])
+    assert result.exit_code == 2 and "window must be 1" in result.output

@@ -318,8 +318,10 @@ def _report(result) -> None:
               help="Hidden width (MLP 256/512/1024, LSTM 128/256; CNN FC 512).")
 @click.option("--window", type=click.IntRange(min=1), default=None, help="Frames per sample (LSTM/CNN: 100).")
 @click.option("--inputs", default="paper", show_default=True, help="Input set: paper, no-acceleration, current-only.")
+@click.option("--stride", type=click.IntRange(min=1), default=None,
+              help="Draw 1/stride of the windows per epoch (default: 1 for the MLP, 10 for LSTM/CNN).")
 def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, kind, hidden, window,
-              inputs) -> None:
+              inputs, stride) -> None:
     """Train an estimator on a release's training split, early-stopped on validation."""
     _torch()
     from ftcollect.train.models import ModelConfig
@@ -329,7 +331,8 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
         model = ModelConfig.of(kind, hidden, window)
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from exc
-    config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device)
+    stride = stride or (1 if kind == "mlp" else 10)
+    config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device, stride)
     click.echo(f"training {model.label} on {release} [{configs}]", err=True)
     _report(train(release, configs, config, out, _epoch_printer(epochs)))
 
@@ -348,7 +351,8 @@ def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience,
     from ftcollect.train.trainer import TrainConfig, finetune
 
     run = load_run(base)
-    config = TrainConfig(run.config, run.meta["train"]["inputs"], epochs, batch_size, lr, seed, patience, device)
+    config = TrainConfig(run.config, run.meta["train"]["inputs"], epochs, batch_size, lr, seed, patience, device,
+                         run.meta["train"].get("stride", 1))
     click.echo(f"fine-tuning {run.label} on {release} [{configs}]", err=True)
     _report(finetune(run, release, configs, config, out, base_share, _epoch_printer(epochs)))
 

@@ -41,6 +41,9 @@ class TrainConfig:
     seed: int = 0
     patience: int = 8            # epochs without a better validation loss before stopping
     device: str = "auto"
+    # sequence models: each epoch draws 1/stride of the windows (neighbouring windows
+    # share 99 of 100 frames, so an epoch of all of them mostly repeats itself)
+    stride: int = 1
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -115,7 +118,8 @@ def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig, devic
     for epoch in range(1, config.epochs + 1):
         t0 = time.perf_counter()
         net.train()
-        order = train.ends[torch.randperm(len(train), generator=gen).to(train.ends.device)]
+        perm = torch.randperm(len(train), generator=gen)[:max(1, len(train) // config.stride)]
+        order = train.ends[perm.to(train.ends.device)]
         total = 0.0
         for start in range(0, len(order), config.batch_size):
             x, y = train.batch(order[start:start + config.batch_size])
