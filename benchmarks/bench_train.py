@@ -119,6 +119,19 @@ def latency(estimator: Estimator, calls: int) -> float:
     return float(np.median(times))
 
 
+def step_latency(estimator: Estimator, calls: int) -> float:
+    """Estimator.step: raw q and currents in, q̇ and q̈ derived inside, N / Nm out."""
+    rng = np.random.default_rng(2)
+    q = np.cumsum(rng.normal(scale=1e-3, size=(calls, 6)), axis=0)
+    current = rng.normal(size=(calls, 6))
+    times = np.empty(calls)
+    for k in range(calls):
+        t0 = time.perf_counter()
+        estimator.step(q[k], current[k])
+        times[k] = time.perf_counter() - t0
+    return float(np.median(times[200:]))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=60_000)
@@ -137,14 +150,16 @@ def main() -> None:
     print("\nexported estimator, batch 1, median of raw inputs -> N/Nm (Estimator.predict)")
     models = [ModelConfig("mlp", 1024), ModelConfig("mlp", 256), ModelConfig.of("lstm", 128), ModelConfig.of("cnn")]
     with tempfile.TemporaryDirectory() as tmp:
-        print(f"  {'model':<10} {'format':<12} {'1 thread':>10} {'2 threads':>10}")
+        print(f"  {'model':<14} {'format':<12} {'1 thread':>10} {'2 threads':>10}   "
+              "step(): raw q + currents, derivatives inside, 2 threads")
         for config in models:
             run = fake_run(config, Path(tmp))
             for fmt, suffix in (("onnx", ".onnx"), ("torchscript", ".pt")):
                 path = export(run, fmt, Path(tmp) / f"{config.kind}{config.hidden}{suffix}")
                 ms = [latency(Estimator(path, threads=t), args.calls) * 1e3 for t in (1, 2)]
                 label = config.label if config.kind != "lstm" else f"{config.label} step"
-                print(f"  {label:<14} {fmt:<12} {ms[0]:8.3f} ms {ms[1]:8.3f} ms")
+                step = step_latency(Estimator(path, threads=2), args.calls) * 1e3
+                print(f"  {label:<14} {fmt:<12} {ms[0]:8.3f} ms {ms[1]:8.3f} ms   step() {step:.3f} ms")
 
 
 if __name__ == "__main__":

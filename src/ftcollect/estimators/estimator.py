@@ -41,6 +41,11 @@ class Estimator:
         signals = self.meta.get("signals") or {}
         self.period: float = float(signals.get("period", 0.01))
         self.filter = DerivativeFilter(**signals["derivative"]) if signals.get("derivative") else DerivativeFilter()
+        groups = {"q": 0, "qd": 6, "qdd": 12, "i": 18}     # offsets in [q, q̇, q̈, current]
+        try:
+            self._order = np.array([groups[n.rstrip("0123456789")] + int(n[-1]) - 1 for n in self.inputs])
+        except (KeyError, ValueError) as exc:
+            raise EstimatorError(f"{self.path}: inputs {self.inputs} are not joint q/qd/qdd/i columns") from exc
         self._run = self._load_onnx(threads) if self.path.suffix == ".onnx" else self._load_torchscript(threads)
         self.reset()
 
@@ -93,9 +98,7 @@ class Estimator:
         if q.shape != (6,) or current.shape != (6,):
             raise EstimatorError(f"step() takes 6 joint positions and 6 currents, got {q.shape} and {current.shape}")
         qd, qdd = self._diff.step(q)
-        values = {"q": q, "qd": qd, "qdd": qdd, "i": current}
-        return np.array([values[name.rstrip("0123456789")][int(name[-1]) - 1] for name in self.inputs],
-                        dtype=np.float32)
+        return np.concatenate((q, qd, qdd, current))[self._order].astype(np.float32)
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """One frame of raw model inputs (n_inputs,) -> wrench (6,): fx fy fz N, tx ty tz Nm."""
