@@ -68,10 +68,6 @@ class PerIndex(torch.utils.data.Dataset):
         return self.x[i], self.y[i]
 
 
-def epoch_dataloader(net, opt, loader) -> int:
-    return epoch_premade(net, opt, loader)
-
-
 def throughput(frames: int, hidden: int, batch: int, rounds: int) -> dict[str, float]:
     rng = np.random.default_rng(0)
     n_in = len(INPUT_SETS["paper"])
@@ -86,7 +82,7 @@ def throughput(frames: int, hidden: int, batch: int, rounds: int) -> dict[str, f
     gen = torch.Generator().manual_seed(0)
     runs = {"ftcollect": lambda: epoch_ftcollect(nets["ftcollect"], opts["ftcollect"], data, batch, gen),
             "premade": lambda: epoch_premade(nets["premade"], opts["premade"], premade),
-            "dataloader": lambda: epoch_dataloader(nets["dataloader"], opts["dataloader"], loader)}
+            "dataloader": lambda: epoch_premade(nets["dataloader"], opts["dataloader"], loader)}
     for fn in runs.values():      # warm-up
         fn()
     best = {k: 0.0 for k in runs}

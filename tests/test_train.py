@@ -123,7 +123,7 @@ def test_a_release_with_another_input_schema_is_refused(mlp_run, release, tmp_pa
     result = CliRunner().invoke(main, ["evaluate", "--model", str(mlp_run), "--data", str(compatible),
                                        "--configs", "fsds_ik1", "--out", str(tmp_path / "eval")])
     assert result.exit_code == 0, result.output
-    assert "| Fx (N) |" in result.output.replace("Model | ", "")
+    assert "| Model | Fx (N) | Fy (N) | Fz (N) |" in result.output
     assert (tmp_path / "eval" / "rmse.csv").read_text().startswith("model,rmse_fx")
     assert (tmp_path / "eval" / "estimate_vs_measured.png").stat().st_size > 0
     with pytest.raises(DataError, match="no config 'csds_ik1'"):

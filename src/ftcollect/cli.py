@@ -381,7 +381,8 @@ def evaluate_cmd(models, release, configs, split, out) -> None:
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "rmse.md").write_text(table)
     write_csv(scores, dest / "rmse.csv")
-    plot_episode(frames, estimates, dest / "estimate_vs_measured.png")
+    plot_episode(frames, estimates, dest / "estimate_vs_measured.png",
+                 dt=runs[0].meta.get("signals", {}).get("period", 0.01))
     click.echo(f"wrote {dest}/rmse.md, rmse.csv, estimate_vs_measured.png")
 
 

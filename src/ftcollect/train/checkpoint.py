@@ -9,7 +9,8 @@ from pathlib import Path
 import torch
 
 from ftcollect.errors import FtcollectError
-from ftcollect.train.data import DataError, Normalization, check_inputs, read_manifest
+from ftcollect.datasets.registry import read_manifest
+from ftcollect.train.data import DataError, Normalization, check_inputs
 from ftcollect.train.models import Estimator, ModelConfig, build
 from ftcollect.train.trainer import CHECKPOINT_VERSION
 

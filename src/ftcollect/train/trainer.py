@@ -14,15 +14,21 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+import pyarrow.parquet as pq
 import torch
 from torch import nn
 
+from ftcollect.datasets.registry import read_manifest
 from ftcollect.errors import FtcollectError
 from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, load, parse_configs,
                                   release_ref, window_ends)
 from ftcollect.train.models import Estimator, ModelConfig, build
+
+if TYPE_CHECKING:
+    from ftcollect.train.checkpoint import Run
 
 CHECKPOINT_VERSION = 1
 
@@ -108,7 +114,7 @@ def evaluate_loss(net: nn.Module, data: Tensors, batch_size: int = 8192) -> floa
     return total / max(n, 1)
 
 
-def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig, device: torch.device,
+def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig,
         progress: Callable[[Epoch, bool], None] | None = None) -> tuple[dict, list[Epoch], float]:
     """Adam + MSE with early stopping; returns (best state_dict, curve, training frames/s)."""
     opt = torch.optim.Adam(net.parameters(), lr=config.lr)
@@ -168,7 +174,7 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
     net = build(config.model, len(inputs), len(TARGET)).to(device)
     if init:
         net.load_state_dict(init["state"])
-    best_state, curve, fps = fit(net, train_t, val_t, config, device, progress)
+    best_state, curve, fps = fit(net, train_t, val_t, config, progress)
     net.load_state_dict(best_state)
     best = min(curve, key=lambda e: e.val_loss)
     run = Path(out)
@@ -201,10 +207,6 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
 def signal_settings(release: str | Path, configs: tuple[str, ...]) -> dict:
     """The frame period and derivative filter the release was made with: what an online
     estimator must reproduce to feed the model the same q̇, q̈."""
-    import pyarrow.parquet as pq
-
-    from ftcollect.datasets.registry import read_manifest
-
     manifest = read_manifest(release)
     first = sorted((Path(release) / "data" / configs[0]).glob("train-*.parquet"))[0]
     t = pq.read_table(first, columns=["time"]).column("time").to_numpy()[:2000]
@@ -234,7 +236,7 @@ def plot_curve(curve: list[Epoch], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def finetune(run, release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
+def finetune(run: Run, release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
              base_share: float = 0.0, progress: Callable[[Epoch, bool], None] | None = None) -> RunResult:
     """Start from a trained run (its weights and normalization) and train on other configs,
     optionally mixing in the first `base_share` of the base run's training episodes."""
