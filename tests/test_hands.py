@@ -16,22 +16,32 @@ def _sample(gen: ManualContactGenerator, seconds: float, dt: float = 0.01) -> np
 
 
 def test_manual_pushes_have_the_documented_statistics():
-    gen = ManualContactGenerator(seed=3, max_force=30.0, duration=(0.2, 2.0), gap=(0.2, 2.0))
+    gen = ManualContactGenerator(seed=3, max_force=30.0, min_force=2.0, hold=(0.1, 1.0),
+                                 transition=(0.1, 0.5), release=0.25)
     forces = _sample(gen, 300.0)
-    pushes = [p for p in gen.pushes if p.start + p.duration < 300.0]
-    assert len(pushes) > 80
-    assert max(p.peak for p in pushes) <= 30.0
-    assert all(0.2 <= p.duration <= 2.0 for p in pushes)
-    gaps = [b.start - (a.start + a.duration) for a, b in zip(pushes, pushes[1:])]
-    assert min(gaps) >= 0.2 and max(gaps) <= 2.0
-    directions = np.array([p.direction for p in pushes])
-    assert np.abs(directions.mean(axis=0)).max() < 0.25          # no preferred direction
+    strokes = [p for p in gen.pushes if p.end < 300.0]
+    assert len(strokes) > 300
+    pushes = [p for p in strokes if p.force.any()]
+    assert all(2.0 - 1e-9 <= p.peak <= 30.0 + 1e-9 for p in pushes)
+    assert all(0.1 <= p.transition <= 0.5 and 0.2 <= p.duration <= 1.5 for p in strokes)
+    assert all(a.end == b.start for a, b in zip(strokes, strokes[1:]))     # one chain, no gaps
+    assert 0.15 < 1 - len(pushes) / len(strokes) < 0.35                     # the release share
+    directions = np.array([p.force / p.peak for p in pushes])
+    assert np.abs(directions.mean(axis=0)).max() < 0.15                     # no preferred direction
     magnitude = np.linalg.norm(forces, axis=1)
     assert magnitude.max() <= 30.0 + 1e-9
-    # smooth onsets: no jump larger than a raised-cosine ramp allows in one 10 ms period
-    worst_step = max(p.peak * (1 - np.cos(np.pi * 0.01 / p.ramp)) / 2 for p in pushes) + 1e-9
-    assert np.abs(np.diff(magnitude)).max() <= max(worst_step, 30.0 * 0.01 / 0.05)
-    assert 0.2 < np.mean(magnitude > 0) < 0.8                     # pushes and gaps both happen
+    # continuous: a raised-cosine blend moves at most pi/2 |df| dt / transition per period
+    step = np.linalg.norm(np.diff(forces, axis=0), axis=1)
+    bound = max(np.pi / 2 * np.linalg.norm(b.force - a.force) * 0.01 / b.transition
+                for a, b in zip(strokes, strokes[1:]))
+    assert step.max() <= bound + 1e-9
+    assert 0.6 < np.mean(magnitude > 0) < 0.95          # pushed most of the time, as the paper's FSDS
+    # halfway through a blend the force is halfway between the two strokes
+    again = ManualContactGenerator(seed=3)
+    for a, b in zip(strokes[:50], strokes[1:51]):
+        w = again.wrench(b.start + 0.5 * b.transition)
+        np.testing.assert_allclose(np.zeros(3) if w is None else w.force, 0.5 * (a.force + b.force),
+                                   atol=1e-9)
 
 
 def test_manual_pushes_are_seeded():
@@ -41,7 +51,7 @@ def test_manual_pushes_are_seeded():
 
 
 def test_a_push_is_applied_where_the_generator_says(sphere):
-    gen = ManualContactGenerator(seed=8, gap=(0.3, 0.3), duration=(1.5, 1.5))
+    gen = ManualContactGenerator(seed=8, hold=(1.5, 1.5), transition=(0.3, 0.3), release=0.0)
     with SimRobot(sphere, hand=gen) as robot:
         for _ in range(100):                                       # into the flat top
             robot.step()

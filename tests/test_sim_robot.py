@@ -161,7 +161,7 @@ def test_holding_still_currents_are_gravity_plus_hysteresis(sphere, direction):
 def test_same_seed_same_arrays_different_seed_different_noise(sphere):
     def run(seed: int) -> tuple[np.ndarray, ...]:
         setpoints = sphere.home() + 0.2 * np.sin(np.linspace(0, 3, 200))[:, None]
-        with SimRobot(sphere, seed=seed, hand=ManualContactGenerator(seed=9, gap=(0.1, 0.3))) as robot:
+        with SimRobot(sphere, seed=seed, hand=ManualContactGenerator(seed=9, hold=(0.1, 0.3))) as robot:
             states = []
             for q in setpoints:
                 robot.send_setpoint(q)
@@ -239,7 +239,7 @@ def _touch_and_slide(model: RobotModel, contact_sleep: bool):
     tip = np.array([[plate.pos[0], plate.pos[1] + dy, plate.pos[2] + dz] for dy, dz in path])
     setpoints = solve_ik_path(model, "tool_tip", down, tip, model.home())
     with SimRobot(model, seed=2, contact_sleep=contact_sleep, start=setpoints[0],
-                  hand=ManualContactGenerator(seed=4)) as robot:
+                  hand=ManualContactGenerator(seed=4, start=0.5)) as robot:
         positions, wrenches, truths = [], [], []
         for q in setpoints[1:]:
             robot.send_setpoint(q)

@@ -125,6 +125,6 @@ def run_sim_check(*, seconds: float = 10.0, seed: int = 0, control_period: float
         ft_at_rest=at_rest.mean(axis=0), ft_pushed=pushed.mean(axis=0), ft_push_expected=expected,
         ft_rms_error=np.sqrt(((comp - truths_a) ** 2).mean(axis=0)),
         ft_peak=np.abs(truths_a).max(axis=0),
-        pushes=sum(1 for p in manual.pushes if p.start < robot.time),
+        pushes=sum(1 for p in manual.pushes if p.start < robot.time and p.force.any()),
         contact_periods=robot.contact_periods, ft_saturated=robot.ft_saturated_samples,
     )

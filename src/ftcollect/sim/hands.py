@@ -27,80 +27,109 @@ class Hand(Protocol):
         """What the hand applies from time t (s) for one control period, or None (hands off)."""
 
 
+_NO_TORQUE = np.zeros(3)
+_NO_TORQUE.flags.writeable = False
+
+
 @dataclass(frozen=True, slots=True)
 class Push:
-    start: float           # s
-    duration: float        # s
-    ramp: float            # s, raised-cosine onset and release
-    peak: float            # N
-    direction: np.ndarray  # (3,) unit, world
-    offset: np.ndarray     # (3,) m from the tool tip, world
+    """One stroke of the hand: from `start` it blends (raised cosine, `transition` s) from
+    the previous stroke's force to `force`, then holds it until `start + duration`."""
 
-    def magnitude(self, t: float) -> float:
-        s = t - self.start
-        if s <= 0.0 or s >= self.duration:
-            return 0.0
-        edge = min(s, self.duration - s)
-        if edge >= self.ramp:
-            return self.peak
-        return self.peak * 0.5 * (1.0 - math.cos(math.pi * edge / self.ramp))
+    start: float           # s
+    duration: float        # s, transition + hold
+    transition: float      # s
+    force: np.ndarray      # (3,) N, world; zeros = hands off
+    offset: np.ndarray     # (3,) m from the tool tip, world, where this stroke touches
+
+    @property
+    def peak(self) -> float:
+        return float(np.linalg.norm(self.force))
+
+    @property
+    def end(self) -> float:
+        return self.start + self.duration
 
 
 class ManualContactGenerator:
-    """Random manual pushes on the tool: random direction, magnitude up to `max_force`,
-    smooth onsets, `duration` long and `gap` apart (uniform ranges, s). Seeded; the same
-    seed and the same query times give the same pushes.
+    """A person pushing on the tool continuously and at random, as the paper's FSDS
+    collection: a chain of strokes, each blending smoothly (raised cosine over `transition`
+    s) from the force of the one before to a new random force, then holding it for `hold`
+    s (uniform ranges). A new force has a uniform random direction and a magnitude uniform
+    in [min_force, max_force]; with probability `release` the stroke lets go instead (zero
+    force), so hands-off stretches happen too. Seeded; the same seed and the same query
+    times give the same forces.
 
-    The push enters the tool at a point on a sphere of `contact_radius` around the tip,
-    within `max_tilt_deg` of the push's line through the centre, so pushes carry a lever.
+    A stroke touches the tool at a point on a sphere of `contact_radius` around the tip,
+    within `max_tilt_deg` of the force's line through the centre, so pushes carry a lever;
+    between two strokes the point moves with the same blend as the force.
     """
 
     def __init__(self, seed: int, *, max_force: float = 30.0, min_force: float = 2.0,
-                 duration: tuple[float, float] = (0.2, 2.0), gap: tuple[float, float] = (0.2, 2.0),
-                 contact_radius: float = 0.025, max_tilt_deg: float = 30.0,
+                 hold: tuple[float, float] = (0.1, 1.0), transition: tuple[float, float] = (0.1, 0.5),
+                 release: float = 0.25, contact_radius: float = 0.025, max_tilt_deg: float = 30.0,
                  start: float = 0.0) -> None:
+        if not 0.0 <= release < 1.0:
+            raise ValueError(f"release probability {release} must be in [0, 1)")
+        if min(transition) <= 0.0 or min(hold) < 0.0:
+            raise ValueError("push transitions must be > 0 s and holds >= 0 s")
         self._rng = np.random.default_rng(seed)
         self.max_force, self.min_force = max_force, min_force
-        self.duration, self.gap = duration, gap
+        self.hold, self.transition, self.release = hold, transition, release
         self.contact_radius = contact_radius
         self._cos_tilt = math.cos(math.radians(max_tilt_deg))
-        self._push = self._draw(start)
+        self._prev = Push(start, 0.0, 1.0, np.zeros(3), np.zeros(3))
+        self._push = self._draw(self._prev)
         self.pushes: list[Push] = [self._push]
-        self._last: HandWrench | None = None    # reused while the magnitude is unchanged
-        self._last_f = 0.0
-        self._last_push: Push | None = None
+        self._begin_stroke()
+
+    def _begin_stroke(self) -> None:
+        """What the tick needs of the present stroke, worked out once per stroke."""
+        p, prev = self._push, self._prev
+        on, was_on = bool(p.force.any()), bool(prev.force.any())
+        self._end, self._start, self._transition = p.end, p.start, p.transition
+        self._held = HandWrench(force=p.force, torque=_NO_TORQUE, offset=p.offset) if on else None
+        self._blends = on or was_on
+        self._f0, self._df = prev.force, p.force - prev.force
+        # the hand arrives where it pushes and lets go where it pushed
+        self._o0 = p.offset if not was_on else prev.offset
+        self._do = p.offset - prev.offset if on and was_on else None
 
     def _unit(self) -> np.ndarray:
         v = self._rng.standard_normal(3)
         return v / np.linalg.norm(v)
 
-    def _draw(self, after: float) -> Push:
+    def _draw(self, before: Push) -> Push:
         r = self._rng
-        start = after + r.uniform(*self.gap)
-        duration = r.uniform(*self.duration)
-        direction = self._unit()
-        # contact normal within the tilt cone around -direction (the push enters there)
-        while True:
-            n = self._unit()
-            if -n @ direction >= self._cos_tilt:
-                break
-        return Push(start=start, duration=duration, ramp=min(0.3 * duration, 0.15),
-                    peak=r.uniform(self.min_force, self.max_force), direction=direction,
-                    offset=self.contact_radius * n)
+        transition, hold = r.uniform(*self.transition), r.uniform(*self.hold)
+        if r.uniform() < self.release:
+            force, offset = np.zeros(3), before.offset
+        else:
+            direction = self._unit()
+            # contact normal within the tilt cone around -direction (the push enters there)
+            while True:
+                n = self._unit()
+                if -n @ direction >= self._cos_tilt:
+                    break
+            force = r.uniform(self.min_force, self.max_force) * direction
+            offset = self.contact_radius * n
+        return Push(start=before.end, duration=transition + hold, transition=transition,
+                    force=force, offset=offset)
 
     def wrench(self, t: float) -> HandWrench | None:
-        while t >= self._push.start + self._push.duration:
-            self._push = self._draw(self._push.start + self._push.duration)
-            self.pushes.append(self._push)
-        f = self._push.magnitude(t)
-        if f == 0.0:
-            return None
-        last = self._last
-        if last is None or self._last_f != f or self._last_push is not self._push:
-            last = self._last = HandWrench(force=f * self._push.direction, torque=np.zeros(3),
-                                           offset=self._push.offset)
-            self._last_f, self._last_push = f, self._push
-        return last
+        if t >= self._end:
+            while t >= self._push.end:
+                self._prev, self._push = self._push, self._draw(self._push)
+                self.pushes.append(self._push)
+            self._begin_stroke()
+        s = t - self._start
+        if s >= self._transition:
+            return self._held
+        if not self._blends or s <= 0.0:
+            return None if not self._f0.any() else HandWrench(self._f0, _NO_TORQUE, self._o0)
+        w = 0.5 - 0.5 * math.cos(math.pi * s / self._transition)
+        offset = self._o0 if self._do is None else self._o0 + w * self._do
+        return HandWrench(force=self._f0 + w * self._df, torque=_NO_TORQUE, offset=offset)
 
 
 class GuidingHand:

@@ -135,6 +135,7 @@ class SimRobot:
         self._hand_force: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._ft_buf = np.zeros(6)
         self._cross_buf = np.zeros(3)
+        self._spatial_buf = np.zeros(6)
         self._force_first = np.array([3, 4, 5, 0, 1, 2])
         self.contact_sleep = contact_sleep
 
@@ -327,7 +328,9 @@ class SimRobot:
         lever = self._cross_buf
         mujoco.mju_cross(lever, point - v.tool_com, hw.force)
         v.xfrc[:3] = hw.force
-        v.xfrc[3:] = hw.torque + lever
+        v.xfrc[3:] = lever
+        if hw.torque.any():
+            v.xfrc[3:] += hw.torque
         self._hand_force = (hw.force, hw.torque, point)
         self._hand_on = True
 
@@ -385,7 +388,8 @@ class SimRobot:
         if self._hand_force is not None:
             # [torque, force] at the contact point, moved to the sensor frame in one C call
             f, t, p = self._hand_force
-            spatial = np.concatenate([t, f])
+            spatial = self._spatial_buf
+            spatial[:3], spatial[3:] = t, f
             buf = self._ft_buf
             mujoco.mju_transformSpatial(buf, spatial, 1, origin, p, xmat)
             out[:3], out[3:] = buf[3:], buf[:3]
