@@ -5,7 +5,8 @@ release, then trains MLP 256/512/1024, LSTM 128/256 and the CNN on fsds_ik1 and 
 fsds_ik1+2+3 and evaluates each on the test split of the same configs, beside the mean
 predictor. Latency: the exported ONNX estimator, batch 1, 2 threads, raw inputs -> N.
 
-    python benchmarks/bench_models.py [--minutes 10] [--epochs 20] [--out model-study]
+    python benchmarks/bench_models.py [--minutes 10] [--epochs 20] [--models mlp1024,lstm128]
+        [--configs 'fsds_ik1;fsds_ik1,fsds_ik2,fsds_ik3'] [--out model-study]
 """
 
 from __future__ import annotations
@@ -46,8 +47,13 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0, help="fsds per IK class")
     ap.add_argument("--epochs", type=int, default=20)
     ap.add_argument("--patience", type=int, default=5)
+    ap.add_argument("--models", default=",".join(f"{k}{h}" for k, h in MODELS),
+                    help="comma-separated kind+hidden, e.g. mlp1024,lstm128,cnn512")
+    ap.add_argument("--configs", default="fsds_ik1;fsds_ik1,fsds_ik2,fsds_ik3",
+                    help="training config sets, separated by ';'")
     ap.add_argument("--out", default="model-study")
     args = ap.parse_args()
+    models = [(k, h) for k, h in MODELS if f"{k}{h}" in args.models.split(",")]
     out = Path(args.out)
     torch.set_num_threads(2)
     release = out / "registry" / "study" / "1.0.0"
@@ -58,9 +64,9 @@ def main() -> None:
                          out / "logs", sim_backend, workers=2)
         convert([out / "logs"], "study", "1.0.0", out / "registry")
     tables = []
-    for configs in ("fsds_ik1", "fsds_ik1,fsds_ik2,fsds_ik3"):
+    for configs in args.configs.split(";"):
         runs, rows = [], []
-        for kind, hidden in MODELS:
+        for kind, hidden in models:
             model = ModelConfig.of(kind, hidden)
             cfg = TrainConfig(model, epochs=args.epochs, batch_size=1024 if kind == "mlp" else 256,
                               patience=args.patience, seed=0, stride=1 if kind == "mlp" else 10)

@@ -205,3 +205,26 @@ def test_sequence_models_train_from_the_cli_on_a_share_of_the_windows(release, t
     result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1", "--model", "mlp",
                                        "--window", "5", "--out", str(tmp_path / "bad")])
     assert result.exit_code == 2 and "window must be 1" in result.output
+
+
+def test_an_lstm_is_also_scored_as_it_runs_online_with_its_state_carried(release, tmp_path):
+    model = ModelConfig.of("lstm", 16, 20)
+    train(release, "fsds_ik2", TrainConfig(model, epochs=1, batch_size=256, device="cpu", stride=5), tmp_path / "l")
+    run = load_run(tmp_path / "l")
+    scores, estimates, frames = evaluate([run], release, "fsds_ik2", "validation")
+    label = run.label
+    assert [s.label for s in scores] == ["mean of training split", label, f"{label}, state carried"]
+    assert scores[1].frames == scores[2].frames
+    # the carried estimate is the exported step, frame by frame from each episode's start
+    idx, carried = estimates[f"{label}, state carried"]
+    net, est = run.estimator.net, run.estimator
+    a, b = int(frames.starts[0]), int(frames.starts[1])
+    h = c = torch.zeros(2, 1, 16)
+    stepped = []
+    with torch.no_grad():
+        for row in torch.from_numpy(frames.x[a:b]):
+            y, h, c = net.step(((row - est.x_mean) / est.x_std)[None], h, c)
+            stepped.append((y[0] * est.y_std + est.y_mean).numpy())
+    first = idx < b
+    np.testing.assert_allclose(carried[first], np.array(stepped)[idx[first] - a], atol=1e-4)
+    assert not np.allclose(carried[first], estimates[label][1][first], atol=1e-4)   # windows reset state

@@ -42,6 +42,20 @@ def predict(run: Run, frames: Frames, batch_size: int = 8192) -> tuple[np.ndarra
     return ends, np.concatenate(out).astype(np.float64)
 
 
+def predict_carried(run: Run, frames: Frames) -> tuple[np.ndarray, np.ndarray]:
+    """An LSTM as it runs online: each episode from its first frame with the state carried
+    (not reset every window), scored on the same frames as `predict`."""
+    est, net = run.estimator, run.estimator.net
+    out = []
+    with torch.no_grad():
+        for a, b in zip(frames.starts[:-1], frames.starts[1:]):
+            x = (torch.from_numpy(frames.x[a:b]) - est.x_mean) / est.x_std
+            seq, _ = net.lstm(net.fc_in(x[None]))
+            out.append((net.fc_out(seq[0]) * est.y_std + est.y_mean).numpy())
+    ends = window_ends(frames, run.config.window)
+    return ends, np.concatenate(out).astype(np.float64)[ends]
+
+
 def rmse(estimate: np.ndarray, measured: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((estimate - measured.astype(np.float64)) ** 2, axis=0))
 
@@ -63,6 +77,11 @@ def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...
         idx, est = predict(run, frames)
         scores.append(Score(run.label, rmse(est, frames.y[idx]), len(idx)))
         estimates[run.label] = (idx, est)
+        if run.config.kind == "lstm":
+            idx, est = predict_carried(run, frames)
+            label = f"{run.label}, state carried"
+            scores.append(Score(label, rmse(est, frames.y[idx]), len(idx)))
+            estimates[label] = (idx, est)
     return scores, estimates, frames
 
 
