@@ -111,53 +111,115 @@ def _parse_duration(text: str) -> float:
         raise click.BadParameter(f"{text!r} is not a duration like 90s, 10m or 2h") from exc
 
 
+def _recipe_options(tool: str):
+    """The options every collection recipe takes."""
+    def wrap(f):
+        for opt in reversed([
+            click.option("--ik-class", type=int, required=True, help="IK class id (see the class file)."),
+            click.option("--duration", default=None, help="Robot time to record, e.g. 10m, 90s, 2h."),
+            click.option("--frames", type=click.IntRange(min=1), default=None,
+                         help="Frames to record (instead of --duration)."),
+            click.option("--episode", "episode_s", default="60s", show_default=True,
+                         help="Length of one episode (one log)."),
+            click.option("--seed", type=int, default=0, show_default=True),
+            click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True),
+            click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True),
+            click.option("--control-rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True,
+                         help="Hz"),
+            click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default=tool, show_default=True),
+            click.option("--classes", "classes_file", type=click.Path(dir_okay=False), default=None,
+                         help="IK class file (default: the robot's)."),
+        ]):
+            f = opt(f)
+        return f
+    return wrap
+
+
+def _frames(duration: str | None, frames: int | None, episode_s: str, control_rate: float) -> tuple[float, int, int]:
+    """(period s, total frames, frames per episode) from the recipe options."""
+    if duration is not None and frames is not None:
+        raise click.UsageError("give --duration or --frames, not both")
+    period = 1.0 / control_rate
+    total = frames if frames is not None else int(round(_parse_duration(duration or "60s") / period))
+    return period, total, max(1, int(round(_parse_duration(episode_s) / period)))
+
+
+def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: int, seed: int, workers: int,
+             out_dir: str, run) -> None:
+    """Run a recipe with a progress bar and print what it did."""
+    import time
+
+    click.echo(f"{name}: IK class {ik_class}, {total} frames ({total * period:g} s of robot time) in "
+               f"{n_episodes} episode(s), seed {seed}, {workers} worker(s) -> {out_dir}")
+    begin = time.perf_counter()
+    with click.progressbar(length=total, label="frames", show_eta=True) as bar:
+        summary = run(lambda r: bar.update(r.frames))
+    wall = time.perf_counter() - begin
+    counts = sorted({k for e in summary.episodes for k in e.counts})
+    extra = "".join(f", {k.replace('_', ' ')} {summary.count(k)}" for k in counts)
+    click.echo(f"episodes {len(summary.episodes)}, frames {summary.frames}, "
+               f"segments {sum(e.segments for e in summary.episodes)}, plan failures "
+               f"{sum(e.plan_failures for e in summary.episodes)}{extra}; {summary.frames * period:.1f} s of "
+               f"robot time in {wall:.1f} s = {summary.frames * period / wall:.0f}x real time")
+    for e in summary.episodes:
+        if e.stop_reason:
+            click.echo(f"  episode {e.index} stopped: {e.stop_reason}")
+    for e in summary.episodes:
+        click.echo(f"  wrote {e.path} ({e.frames} frames)")
+
+
 @main.command("fsds")
-@click.option("--ik-class", type=int, required=True, help="IK class id (see the class file).")
-@click.option("--duration", default=None, help="Robot time to record, e.g. 10m, 90s, 2h.")
-@click.option("--frames", type=click.IntRange(min=1), default=None, help="Frames to record (instead of --duration).")
-@click.option("--episode", "episode_s", default="60s", show_default=True, help="Length of one episode (one log).")
-@click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True)
-@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True)
-@click.option("--control-rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True, help="Hz")
-@click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default="sphere50", show_default=True)
-@click.option("--classes", "classes_file", type=click.Path(dir_okay=False), default=None,
-              help="IK class file (default: the robot's).")
+@_recipe_options("sphere50")
 @click.option("--no-pushes", is_flag=True, help="Free motion only, nobody touching the tool.")
 def fsds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
          workers: int, control_rate: float, tool: str, classes_file: str | None, no_pushes: bool) -> None:
     """Free-space dataset: random poses of an IK class, planned and timed, with random
     pushes on the tool; one MCAP log per episode (simulated robot)."""
-    import time
-
     from ftcollect.collect.fsds import FsdsConfig, collect_fsds, episode_specs
     from ftcollect.robots.scene import ToolName
     from ftcollect.sim.backend import sim_backend
 
-    if duration is not None and frames is not None:
-        raise click.UsageError("give --duration or --frames, not both")
-    period = 1.0 / control_rate
-    total = frames if frames is not None else int(round(_parse_duration(duration or "60s") / period))
+    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
     config = FsdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
-                        episode_frames=max(1, int(round(_parse_duration(episode_s) / period))),
-                        tool=cast(ToolName, tool), pushes=not no_pushes, classes_file=classes_file)
-    n_episodes = len(episode_specs(config))
-    click.echo(f"fsds: IK class {ik_class}, {total} frames ({total * period:g} s of robot time) in "
-               f"{n_episodes} episode(s), seed {seed}, {workers} worker(s) -> {out_dir}")
-    begin = time.perf_counter()
-    with click.progressbar(length=total, label="frames", show_eta=True) as bar:
-        summary = collect_fsds(config, out_dir, sim_backend, workers=workers,
-                               progress=lambda r: bar.update(r.frames))
-    wall = time.perf_counter() - begin
-    stops = [e for e in summary.episodes if e.stop_reason]
-    click.echo(f"episodes {len(summary.episodes)}, frames {summary.frames}, "
-               f"segments {sum(e.segments for e in summary.episodes)}, plan failures "
-               f"{sum(e.plan_failures for e in summary.episodes)}; {summary.frames * period:.1f} s of robot "
-               f"time in {wall:.1f} s = {summary.frames * period / wall:.0f}x real time")
-    for e in stops:
-        click.echo(f"  episode {e.index} stopped: {e.stop_reason}")
-    for e in summary.episodes:
-        click.echo(f"  wrote {e.path} ({e.frames} frames)")
+                        episode_frames=per_episode, tool=cast(ToolName, tool), pushes=not no_pushes,
+                        classes_file=classes_file)
+    _collect("fsds", total, period, len(episode_specs(config)), ik_class, seed, workers, out_dir,
+             lambda progress: collect_fsds(config, out_dir, sim_backend, workers=workers, progress=progress))
+
+
+def _force_range(text: str) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in text.split(","))
+    except ValueError as exc:
+        raise click.BadParameter(f"{text!r}: give LOW,HIGH in newtons, e.g. 4,30") from exc
+    return lo, hi
+
+
+@main.command("csds")
+@_recipe_options("pin20")
+@click.option("--hold", "hold_s", default="30s", show_default=True, help="Pressing time at each contact point.")
+@click.option("--force-range", default="4,30", show_default=True,
+              help="Normal force reference range LOW,HIGH (N), re-drawn every --redraw.")
+@click.option("--redraw", "redraw_s", default="0.2s", show_default=True, help="Time between reference draws.")
+def csds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
+         workers: int, control_rate: float, tool: str, classes_file: str | None, hold_s: str,
+         force_range: str, redraw_s: str) -> None:
+    """Contact-sliding dataset: press on the class's plate under admittance control with a
+    random normal-force reference, slide to the next point, lift off; one MCAP log per
+    episode (simulated robot)."""
+    from ftcollect.collect.csds import CsdsConfig, collect_csds
+    from ftcollect.collect.episodes import episode_specs
+    from ftcollect.robots.scene import ToolName
+    from ftcollect.sim.backend import sim_backend
+
+    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
+    config = CsdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
+                        episode_frames=per_episode, tool=cast(ToolName, tool), classes_file=classes_file,
+                        hold_s=_parse_duration(hold_s), force_range=_force_range(force_range),
+                        redraw_s=_parse_duration(redraw_s))
+    _collect("csds", total, period, len(episode_specs(seed, total, per_episode)), ik_class, seed, workers,
+             out_dir, lambda progress: collect_csds(config, out_dir, sim_backend, workers=workers,
+                                                    progress=progress))
 
 
 @main.command("info")

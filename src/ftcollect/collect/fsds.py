@@ -9,7 +9,6 @@ run the same in one process or in several (`workers`).
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -18,9 +17,11 @@ from typing import Any
 
 import numpy as np
 
-from ftcollect.collect.recorder import LogError, LogWriter
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
+                                       run_episodes)
+from ftcollect.collect.episodes import episode_specs as specs_of
+from ftcollect.collect.recorder import LogWriter
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.errors import FtcollectError
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
                                 PlanningError, PoseSampler, get_class, load_ik_classes,
                                 time_parametrize)
@@ -45,38 +46,8 @@ class FsdsConfig:
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
-@dataclass(frozen=True)
-class EpisodeSpec:
-    index: int
-    seed: int
-    frames: int
-
-
-@dataclass(frozen=True)
-class EpisodeResult:
-    index: int
-    path: Path
-    frames: int
-    segments: int
-    plan_failures: int
-    stop_reason: str | None
-    wall_s: float
-
-
-Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
-
-
 def episode_specs(config: FsdsConfig) -> list[EpisodeSpec]:
-    """The episodes of a run: each seeded from (run seed, index) only."""
-    if config.frames < 1 or config.episode_frames < 1:
-        raise FtcollectError("frames and episode frames must be at least 1")
-    specs, left, k = [], config.frames, 0
-    while left > 0:
-        seed = int(np.random.SeedSequence([config.seed, k]).generate_state(1)[0])
-        specs.append(EpisodeSpec(index=k, seed=seed, frames=min(left, config.episode_frames)))
-        left -= config.episode_frames
-        k += 1
-    return specs
+    return specs_of(config.seed, config.frames, config.episode_frames)
 
 
 def episode_path(out_dir: Path, config: FsdsConfig, spec: EpisodeSpec) -> Path:
@@ -88,20 +59,10 @@ def check_run(config: FsdsConfig, out_dir: Path) -> None:
     the output directory, existing files."""
     classes = load_ik_classes(config.classes_file)
     c = get_class(classes, config.ik_class)
-    probe = out_dir / ".ftcollect_write_test"
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise LogError(f"cannot write to {out_dir}: {exc.strerror}; choose a writable --out") from exc
     # the region must have reachable poses: one draw of the first episode's sampler says so
     model = RobotModel.load(c.scene(config.tool))
     PoseSampler(c, classes, model, seed=episode_specs(config)[0].seed).sample()
-    for spec in episode_specs(config):
-        p = episode_path(out_dir, config, spec)
-        if p.exists() or p.with_name(p.name + ".active").exists():
-            raise LogError(f"{p} exists; logs are never overwritten: choose another --out or --seed")
+    check_output(out_dir, [episode_path(out_dir, config, spec) for spec in episode_specs(config)])
 
 
 def _metadata(config: FsdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
@@ -186,47 +147,13 @@ def _run_one(args: tuple[FsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResu
     return run_episode(*args)
 
 
-@dataclass(frozen=True)
-class FsdsSummary:
-    episodes: list[EpisodeResult]
-    wall_s: float
-    control_period: float
-
-    @property
-    def frames(self) -> int:
-        return sum(e.frames for e in self.episodes)
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.frames * self.control_period / self.wall_s if self.wall_s > 0 else 0.0
+FsdsSummary = RunSummary
 
 
 def collect_fsds(config: FsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                 progress: Callable[[EpisodeResult], None] | None = None) -> FsdsSummary:
+                 progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     """Run all episodes (in `workers` processes) and return what they wrote."""
     out = Path(out_dir)
     check_run(config, out)
-    specs = episode_specs(config)
-    jobs = [(config, spec, out, backend) for spec in specs]
-    begin = time.perf_counter()
-    results: list[EpisodeResult] = []
-    if workers <= 1:
-        for job in jobs:
-            results.append(_run_one(job))
-            if progress:
-                progress(results[-1])
-    else:
-        with _pool_context().Pool(workers) as pool:
-            for r in pool.imap(_run_one, jobs):
-                results.append(r)
-                if progress:
-                    progress(r)
-    return FsdsSummary(episodes=results, wall_s=time.perf_counter() - begin,
-                       control_period=config.control_period)
-
-
-def _pool_context():
-    # fork where the platform has it: the workers inherit the imported libraries (MuJoCo,
-    # Pinocchio, OMPL, the ROS type store) instead of importing them again (~1 s each)
-    methods = mp.get_all_start_methods()
-    return mp.get_context("fork" if "fork" in methods else "spawn")
+    jobs = [(config, spec, out, backend) for spec in episode_specs(config)]
+    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)

@@ -51,7 +51,7 @@ class LogWriter:
 
     def __init__(self, path: str | os.PathLike, metadata: dict[str, Any], joint_names: tuple[str, ...],
                  ft_frame: str = "ft_frame", *, with_truth: bool, with_reference: bool = False,
-                 chunk_size: int = CHUNK_SIZE) -> None:
+                 reference_frame: str = "task", chunk_size: int = CHUNK_SIZE) -> None:
         self.path = Path(path)
         self.active = self.path.with_name(self.path.name + ACTIVE_SUFFIX)
         self.metadata = metadata
@@ -59,6 +59,7 @@ class LogWriter:
         self.ft_frame = ft_frame
         self.with_truth = with_truth
         self.with_reference = with_reference     # a recipe with a reference wrench (csds, pids)
+        self.reference_frame = reference_frame   # the frame_id of /reference/wrench
         self.chunk_size = chunk_size
         self.frames = 0
         self._file: Any = None
@@ -98,7 +99,7 @@ class LogWriter:
                                                     "software_version": __version__,
                                                     **self.metadata}.items()})
         self._writer = w
-        self._layouts = _layouts(self.joint_names, self.ft_frame)
+        self._layouts = _layouts(self.joint_names, self.ft_frame, self.reference_frame)
         self._packers = (self._layouts["joint_states"].pack, self._layouts["wrench"].pack_flat,
                          self._layouts["command"].pack)
         ch = self._channels
@@ -175,6 +176,12 @@ class LogWriter:
         self._writer.add_frame(t, self.frames, msgs)
         self.frames += 1
 
+    def reference(self, stamp_ns: int, wrench: np.ndarray) -> None:
+        """The recipe's reference wrench (6,) N, Nm in its task frame, on /reference/wrench."""
+        if "/reference/wrench" not in self._channels:
+            raise LogError("this log was opened without with_reference=True")
+        self._add("/reference/wrench", stamp_ns, self._layouts["reference"].pack_flat(stamp_ns, wrench))
+
     def event(self, stamp_ns: int, name: str, **fields: Any) -> None:
         """A phase change on /events, as JSON {"event": name, ...}."""
         store = typestore()
@@ -182,7 +189,7 @@ class LogWriter:
         self._add("/events", stamp_ns, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
 
 
-def _layouts(joint_names: tuple[str, ...], ft_frame: str) -> dict[str, FixedLayout]:
+def _layouts(joint_names: tuple[str, ...], ft_frame: str, reference_frame: str = "task") -> dict[str, FixedLayout]:
     store = typestore()
     T = store.types
     n = len(joint_names)
@@ -200,4 +207,11 @@ def _layouts(joint_names: tuple[str, ...], ft_frame: str) -> dict[str, FixedLayo
         "wrench": FixedLayout("geometry_msgs/msg/WrenchStamped", ws, ("wrench.force", "wrench.torque"),
                               "header.stamp"),
         "command": FixedLayout("ftcollect_msgs/msg/JointCommand", cmd, ("position", "velocity"), "stamp"),
+        "reference": FixedLayout("geometry_msgs/msg/WrenchStamped", _with_frame(ws, reference_frame),
+                                 ("wrench.force", "wrench.torque"), "header.stamp"),
     }
+
+
+def _with_frame(ws, frame_id: str):
+    h = ws.header
+    return type(ws)(header=type(h)(stamp=h.stamp, frame_id=frame_id), wrench=ws.wrench)

@@ -27,10 +27,13 @@ class TickLoop:
     """Run setpoints on a robot; stop on the monitor's first reason (kept in `stop`)."""
 
     def __init__(self, robot: Robot, monitor: SafetyMonitor | None = None,
-                 log: LogWriter | None = None) -> None:
+                 log: LogWriter | None = None, reference: np.ndarray | None = None) -> None:
         self.robot = robot
         self.monitor = monitor
         self.log = log
+        # the recipe's reference wrench (6,), updated in place by the recipe: each recorded
+        # frame logs the reference that was in force during the period leading to it
+        self.reference = reference
         self.frames = 0
         self.stop: str | None = None
         self._truth = robot.true_external_wrench if isinstance(robot, GroundTruth) else None
@@ -48,6 +51,9 @@ class TickLoop:
         send, step, read = self.robot.send_setpoint, self.robot.step, self.robot.read_state
         check = self.monitor.check if self.monitor is not None else None
         write = self.log.write_values if self.log is not None else None
+        write_ref = self.log.reference if self.log is not None and self.reference is not None else None
+        reference = self.reference
+        held = np.zeros(6)
         truth = self._truth
         frames = self.frames
         end = -1 if limit is None else limit
@@ -55,6 +61,8 @@ class TickLoop:
             return 0
         ran = 0
         for q, qd in setpoints:
+            if write_ref is not None:
+                held[:] = reference        # what this period's command was computed with
             send(q, qd)
             step()
             ran += 1
@@ -67,8 +75,11 @@ class TickLoop:
                         self.log.event(stamp_ns(s.stamp), "safety_stop", reason=reason)
                     break
             if write is not None:
-                write(int(round(s.stamp * 1e9)), s.position, s.current, s.wrench, q,
+                t = int(round(s.stamp * 1e9))
+                write(t, s.position, s.current, s.wrench, q,
                       qd if qd is not None else np.zeros_like(q), truth() if truth is not None else None)
+                if write_ref is not None:
+                    write_ref(t, held)
                 frames += 1
                 if frames == end:
                     break

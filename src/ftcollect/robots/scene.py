@@ -43,9 +43,11 @@ class ContactParams:
 
 # Measured on this stack (vs060.md, "What MuJoCo needs for these contacts"): the pin in a
 # 20.1 mm ring of boxes needs the stiff settings, a sphere sliding on steel chatters unless
-# the pair is softer. The pin on a flat surface is between the two (estimate).
+# the pair is softer. The pin on a flat surface is between the two (estimate), and
+# overdamped: at solref (0.02, 1) a tilted pin's edge chatters while it slides under force
+# control (contact lost in ~1 % of the sliding frames); at (0.03, 2) in ~0.04 %.
 _SOFT_SLIDE = ContactParams(friction=0.4, solref=(0.05, 1.0), solimp=(0.5, 0.95, 0.002))
-_PIN_FLAT = ContactParams(friction=0.3, solref=(0.02, 1.0), solimp=(0.9, 0.95, 0.001))
+_PIN_FLAT = ContactParams(friction=0.3, solref=(0.03, 2.0), solimp=(0.9, 0.95, 0.001))
 _PIN_HOLE = ContactParams(friction=0.3, solref=(0.002, 1.0), solimp=(0.99, 0.999, 0.0001))
 CONTACT_PARAMS: dict[tuple[str, str], ContactParams] = {
     ("sphere50", "table"): _SOFT_SLIDE,

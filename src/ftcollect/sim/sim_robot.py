@@ -130,6 +130,8 @@ class SimRobot:
         self._tool = model.tool_body
         self._tool_root = m.body_rootid[model.tool_body]
         self._tool_geoms = model.tool_geoms
+        self._is_tool_geom = np.zeros(model.mj.ngeom, dtype=bool)
+        self._is_tool_geom[model.tool_geoms] = True
         self._ft_site = model.ft_site
         self._tip_site = model.tool_tip_site if model.tool_tip_site is not None else None
         self._hand_force: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -398,7 +400,7 @@ class SimRobot:
             force = np.zeros(3)
             torque = np.zeros(3)
             geoms = d.contact.geom[: d.ncon]
-            on_tool = np.isin(geoms, self._tool_geoms)
+            on_tool = self._is_tool_geom[geoms]
             buf = np.zeros(6)
             for i in np.flatnonzero(on_tool.any(axis=1)):
                 mujoco.mj_contactForce(m, d, int(i), buf)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -17,6 +18,7 @@ import torch
 from ftcollect.schemas.frames import AXES
 from ftcollect.train.checkpoint import Run
 from ftcollect.train.data import Frames, load, parse_configs, window_ends
+from ftcollect.train.models import LSTMNet
 
 HEADER = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
 
@@ -45,7 +47,8 @@ def predict(run: Run, frames: Frames, batch_size: int = 8192) -> tuple[np.ndarra
 def predict_carried(run: Run, frames: Frames) -> tuple[np.ndarray, np.ndarray]:
     """An LSTM as it runs online: each episode from its first frame with the state carried
     (not reset every window), scored on the same frames as `predict`."""
-    est, net = run.estimator, run.estimator.net
+    est = run.estimator
+    net = cast(LSTMNet, est.net)
     out = []
     with torch.no_grad():
         for a, b in zip(frames.starts[:-1], frames.starts[1:]):

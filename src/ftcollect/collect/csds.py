@@ -1,0 +1,365 @@
+"""csds: the contact-sliding recipe (the paper's CSDS). On the plate of one IK class, per
+contact point:
+
+1. a planned free-space motion to a pose above the point, the pin tilted by a random
+   contact angle about a random axis of the plate (and a random yaw about its normal);
+2. approach: the nominal pose descends along the normal under admittance control of the
+   normal force until contact, then stops there;
+3. hold: the normal-force reference is drawn from `force_range` and re-drawn every
+   `redraw_s`, for `hold_s`;
+4. slide: the nominal pose moves in a straight line to the next point, the force still
+   controlled and re-drawn (sliding friction is not controlled);
+5. disengage: the normal axis goes back to position control and the tool lifts off.
+
+The controller's wrench comes from a WrenchSource: the tared F/T sensor here, an estimator
+for sensorless control. The task frame is the plate's contact frame, z into the plate; the
+reference is what the tool applies, [0, 0, f, 0, 0, 0], logged on /reference/wrench each
+frame with phase events on /events. Runs on any Robot + Operator pair a backend builds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
+                                       episode_specs, run_episodes)
+from ftcollect.collect.recorder import LogWriter
+from ftcollect.collect.runner import TickLoop, stamp_ns
+from ftcollect.control.admittance import AdmittanceGains, ForceController
+from ftcollect.control.safety import SafetyLimits, SafetyMonitor
+from ftcollect.control.wrench import FTWrenchSource
+from ftcollect.errors import FtcollectError
+from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, IKError, JointLimits, JointPlanner,
+                                PlanningError, get_class, load_ik_classes, time_parametrize)
+from ftcollect.robot import GroundTruth
+from ftcollect.robots.model import RobotModel
+from ftcollect.robots.scene import ToolName
+
+NORMAL = 2                                     # the contact frame's z: into the plate
+PRESS = (False, False, True, False, False, False)
+FREE = (False,) * 6
+
+
+class RecipeError(FtcollectError):
+    """A recipe cannot run as configured."""
+
+
+@dataclass(frozen=True)
+class CsdsConfig:
+    ik_class: int = 1
+    frames: int = 6000                 # recorded frames in all
+    episode_frames: int = 6000         # per episode (one log), 60 s at 100 Hz
+    seed: int = 0
+    control_period: float = 0.010      # s
+    tool: ToolName = "pin20"
+    force_range: tuple[float, float] = (4.0, 30.0)     # N, the normal reference
+    redraw_s: float = 0.2              # s between reference draws
+    hold_s: float = 30.0               # s pressing at each point
+    max_contact_angle_deg: float = 15.0
+    max_yaw_deg: float = 30.0          # about the plate normal, from the class's nominal
+    slide_speed: float = 0.01          # m/s
+    max_slide: float = 0.08            # m to the next point
+    approach_height: float = 0.015     # m above the plate where a contact starts and ends
+    approach_speed: float = 0.005      # m/s down to contact and back up
+    contact_threshold: float = 1.0     # N of normal force that means contact
+    approach_timeout_s: float = 8.0
+    plate_margin: float = 0.03         # m kept from the plate's edges
+    speed_fraction: float = 0.1        # of the velocity/acceleration limits, free motions
+    still_s: float = 1.0               # recorded hands-off hold at the start: the F/T tare
+    gains: AdmittanceGains = AdmittanceGains()
+    contact_ceiling: float = 80.0      # N: the safety monitor stops beyond this F/T magnitude
+    classes_file: str | None = None
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+
+    def __post_init__(self) -> None:
+        lo, hi = self.force_range
+        if not 0 < lo <= hi:
+            raise RecipeError(f"force range {self.force_range} must be 0 < low <= high (N)")
+        if hi >= self.contact_ceiling:
+            raise RecipeError(f"the force range reaches {hi} N, at the contact ceiling {self.contact_ceiling} N")
+        if self.redraw_s < self.control_period or self.hold_s < 0 or self.slide_speed <= 0:
+            raise RecipeError("redraw_s must be at least one period, hold_s >= 0, slide_speed > 0")
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The plate's contact frame: origin on the top face, z into the plate (base frame)."""
+
+    rotation: np.ndarray     # (3, 3)
+    origin: np.ndarray       # (3,) m
+    half: np.ndarray         # (2,) m, half size minus the margin
+
+    @classmethod
+    def of(cls, c: IKClass, margin: float) -> Plane:
+        if c.plate is None:
+            raise RecipeError(f"IK class {c.id} has no plate: csds needs one (plate = {{...}} in the class file)")
+        from scipy.spatial.transform import Rotation
+        r_plate = Rotation.from_euler("xyz", c.plate.rpy_deg, degrees=True).as_matrix()
+        half = np.asarray(c.plate.size_xy, dtype=float) / 2 - margin
+        if np.any(half <= 0):
+            raise RecipeError(f"the plate of IK class {c.id} is smaller than twice the margin {margin} m")
+        return cls(r_plate @ np.diag([1.0, -1.0, -1.0]), np.asarray(c.plate.pos, dtype=float), half)
+
+    def point(self, uv: np.ndarray) -> np.ndarray:
+        return self.origin + self.rotation[:, :2] @ uv
+
+    @property
+    def normal(self) -> np.ndarray:          # out of the plate
+        return -self.rotation[:, 2]
+
+
+def episode_path(out_dir: Path, config: CsdsConfig, spec: EpisodeSpec) -> Path:
+    return out_dir / f"csds_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
+
+
+def _specs(config: CsdsConfig) -> list[EpisodeSpec]:
+    return episode_specs(config.seed, config.frames, config.episode_frames)
+
+
+def check_run(config: CsdsConfig, out_dir: Path) -> None:
+    """What can be known wrong before the robot moves: the class, its plate, the output."""
+    c = get_class(load_ik_classes(config.classes_file), config.ik_class)
+    Plane.of(c, config.plate_margin)
+    check_output(out_dir, [episode_path(out_dir, config, s) for s in _specs(config)])
+
+
+def _metadata(config: CsdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
+    tool = model.tool
+    return {
+        "recipe": "csds", "config": asdict(config), "ik_class": config.ik_class,
+        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
+        "robot": model.params.name, "model_hash": model.model_hash,
+        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
+        "ft_frame": "ft_frame", "control_period": config.control_period, "reference_frame": "plate_contact",
+    }
+
+
+class _Contacts:
+    """Contact points, angles and the poses that reach them, from the episode's seed."""
+
+    def __init__(self, config: CsdsConfig, c: IKClass, plane: Plane, ik: ArmIK, radius: float,
+                 rng: np.random.Generator) -> None:
+        self.config, self.c, self.plane, self.ik, self.radius, self.rng = config, c, plane, ik, radius, rng
+        self.rejected = 0
+        # the class's nominal tool yaw about the plate normal: where the yaw range is centred
+        r_nom, _ = ik.forward(c.nominal)
+        x = plane.rotation.T @ r_nom[:, 0]
+        self._yaw0 = float(np.arctan2(x[1], x[0]))
+
+    def rotation(self) -> np.ndarray:
+        cfg, r = self.config, self.rng
+        yaw = self._yaw0 + np.radians(r.uniform(-cfg.max_yaw_deg, cfg.max_yaw_deg))
+        tilt = np.radians(r.uniform(0.0, cfg.max_contact_angle_deg))
+        axis = r.uniform(0, 2 * np.pi)
+        r_tilt = pin.exp3(tilt * np.array([np.cos(axis), np.sin(axis), 0.0]))
+        return self.plane.rotation @ pin.exp3(np.array([0.0, 0.0, yaw])) @ r_tilt
+
+    def clearance(self, rotation: np.ndarray) -> float:
+        """Height of the tip above the plate when the tool's lowest edge touches it."""
+        tilt = float(np.arccos(np.clip(rotation[:, 2] @ self.plane.rotation[:, 2], -1, 1)))
+        return self.radius * float(np.sin(tilt))
+
+    def next(self, uv: np.ndarray | None, q_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(uv, next uv, tool rotation, q above the point) reachable on the class branch."""
+        cfg, plane = self.config, self.plane
+        for _ in range(200):
+            a = self.rng.uniform(-plane.half, plane.half) if uv is None else uv
+            step = self.rng.normal(size=2)
+            b = np.clip(a + step / np.linalg.norm(step) * self.rng.uniform(0.3, 1.0) * cfg.max_slide,
+                        -plane.half, plane.half)
+            rot = self.rotation()
+            lift = self.clearance(rot)
+            try:
+                poses = [(plane.point(p) + plane.normal * (h + lift)) for p, h in
+                         ((a, cfg.approach_height), (a, 0.0), (b, 0.0), (b, cfg.approach_height))]
+                qs = [self.ik.solve(rot, p, branch=self.c.branch, seed=q_seed, refine=False).q for p in poses]
+            except IKError:
+                self.rejected += 1
+                uv = None
+                continue
+            return a, b, rot, qs[0]
+        raise RecipeError(f"no reachable contact pose on the plate of IK class {self.c.id} in 200 draws")
+
+
+@dataclass
+class _Nominal:
+    """The nominal tool position of a contact cycle and where the cycle is."""
+
+    p: np.ndarray                 # (3,) m, base frame
+    contact: bool = False
+    k: int = 0                    # frames since the cycle's first reference
+
+
+def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
+    """One episode: approach the plate region (not recorded), tare, then contact cycles."""
+    begin = time.perf_counter()
+    cfg = config
+    c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
+    plane = Plane.of(c, cfg.plate_margin)
+    model, robot, operator = backend(c.scene(cfg.tool), spec.seed, cfg.control_period)
+    operator.hands_off()
+    dt = cfg.control_period
+    checker = CollisionChecker(model)
+    planner = JointPlanner(checker)
+    limits = JointLimits.low_speed(model.params, cfg.speed_fraction)
+    approach_limits = JointLimits.low_speed(model.params, min(1.0, 3 * cfg.speed_fraction))
+    ik = ArmIK(model)
+    rng = np.random.default_rng(spec.seed)
+    contacts = _Contacts(cfg, c, plane, ik, model.tool.radius, rng)
+    safety = SafetyLimits(**{**asdict(cfg.safety), "max_force": min(cfg.safety.max_force, cfg.contact_ceiling)})
+    monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, safety,
+                            tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
+    path = episode_path(out_dir, cfg, spec)
+    counts = {"contacts": 0, "no_contact": 0, "references": 0}
+    segments = failures = 0
+    stop: str | None = None
+    redraw = max(1, int(round(cfg.redraw_s / dt)))
+    with robot, LogWriter(path, _metadata(cfg, spec, model), model.joint_names,
+                          with_truth=isinstance(robot, GroundTruth), with_reference=True,
+                          reference_frame="plate_contact") as log:
+        reference = np.zeros(6)             # what the tool should apply, contact frame
+        loop = TickLoop(robot, monitor, log, reference)
+
+        def move_to(q_goal: np.ndarray, lim: JointLimits, record: bool) -> bool:
+            nonlocal segments, failures
+            q0 = robot.read_state().position
+            try:
+                plan = planner.plan(q0, q_goal, seed=int(rng.integers(2 ** 31)))
+            except PlanningError:
+                failures += 1
+                return False
+            traj = time_parametrize(plan.waypoints, lim, dt)
+            segments += 1
+            reference[:] = 0.0
+            (loop if record else TickLoop(robot)).run(zip(traj.q, traj.qd), limit=spec.frames if record else None)
+            return True
+
+        try:
+            uv, uv_next, rot, q_above = contacts.next(None, np.asarray(c.nominal))
+            if not move_to(q_above, approach_limits, record=False):
+                raise RecipeError("cannot plan from the start to the first contact point")
+            log.event(stamp_ns(loop.state.stamp), "csds_start", ik_class=cfg.ik_class, episode=spec.index)
+            # the still hold: the tare of the F/T sensor, also what the converter removes
+            still = int(round(cfg.still_s / dt))
+            hold_q = loop.state.position
+            log.event(stamp_ns(loop.state.stamp), "still_start")
+            readings, rotations = [], []
+
+            def held() -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+                for _ in range(still):
+                    s = robot.read_state()
+                    readings.append(s.wrench)
+                    rotations.append(model.sensor_rotation(s.position))
+                    yield hold_q, None
+            loop.run(held(), limit=spec.frames)
+            log.event(stamp_ns(loop.state.stamp), "still_end")
+            source = FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations)) if readings \
+                else FTWrenchSource(model.tool)
+            fc = ForceController(model, source, cfg.gains, dt, selection=PRESS, task_rotation=plane.rotation)
+            lo, hi = cfg.force_range
+            first = True
+            while loop.frames < spec.frames and loop.stop is None:
+                if not first:
+                    # the slide's end is the next contact point, at a new angle
+                    uv, uv_next, rot, q_above = contacts.next(uv_next, robot.read_state().position)
+                    if not move_to(q_above, limits, record=True):
+                        continue
+                first = False
+                if loop.frames >= spec.frames or loop.stop is not None:
+                    break
+                lift = contacts.clearance(rot)
+                start = plane.point(uv) + plane.normal * (cfg.approach_height + lift)
+                log.event(stamp_ns(loop.state.stamp), "approach", point=plane.point(uv).tolist(),
+                          contact_angle_deg=float(np.degrees(np.arccos(np.clip(rot[:, 2] @ plane.rotation[:, 2], -1, 1)))))
+                fc.selection[:] = PRESS
+                fc.reset(robot.read_state().position)
+                state = _Nominal(start.copy())
+                reference[:] = 0.0
+                reference[NORMAL] = rng.uniform(lo, hi)
+                counts["references"] += 1
+
+                def approach() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                    for _ in range(int(round(cfg.approach_timeout_s / dt))):
+                        s = robot.read_state()
+                        if not state.contact:
+                            state.p = state.p - plane.normal * (cfg.approach_speed * dt)
+                        command = fc.command(s, (rot, state.p), reference)
+                        touched = fc.wrench[NORMAL] > cfg.contact_threshold
+                        yield command
+                        if touched:
+                            state.contact = True
+                            return
+                loop.run(approach(), limit=spec.frames)
+                if loop.frames >= spec.frames or loop.stop is not None:
+                    break
+                if not state.contact:
+                    counts["no_contact"] += 1
+                    log.event(stamp_ns(loop.state.stamp), "no_contact")
+                    continue
+                counts["contacts"] += 1
+                log.event(stamp_ns(loop.state.stamp), "contact")
+
+                def pressed(n: int, slide_to: np.ndarray | None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                    p0 = state.p.copy()
+                    delta = None if slide_to is None else slide_to - p0
+                    length = 0.0 if delta is None else float(np.linalg.norm(delta))
+                    for k in range(n):
+                        s = robot.read_state()
+                        if state.k % redraw == 0 and state.k > 0:
+                            reference[NORMAL] = rng.uniform(lo, hi)
+                            counts["references"] += 1
+                        state.k += 1
+                        if delta is not None and length > 0:
+                            state.p = p0 + delta * min(1.0, (k + 1) * dt * cfg.slide_speed / length)
+                        yield fc.command(s, (rot, state.p), reference)
+                log.event(stamp_ns(loop.state.stamp), "hold_start")
+                loop.run(pressed(int(round(cfg.hold_s / dt)), None), limit=spec.frames)
+                if loop.frames >= spec.frames or loop.stop is not None:
+                    break
+                target = state.p + plane.point(uv_next) - plane.point(uv)
+                slide_frames = int(np.ceil(np.linalg.norm(target - state.p) / cfg.slide_speed / dt)) + 10
+                log.event(stamp_ns(loop.state.stamp), "slide_start", to=plane.point(uv_next).tolist())
+                loop.run(pressed(slide_frames, target), limit=spec.frames)
+                log.event(stamp_ns(loop.state.stamp), "slide_end")
+                if loop.frames >= spec.frames or loop.stop is not None:
+                    break
+                # disengage: the normal axis back to position control, lift along the normal
+                fc.selection[:] = FREE
+                reference[:] = 0.0
+                log.event(stamp_ns(loop.state.stamp), "disengage")
+
+                def lift_off() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                    for _ in range(int(round(cfg.approach_height / cfg.approach_speed / dt))):
+                        s = robot.read_state()
+                        state.p = state.p + plane.normal * (cfg.approach_speed * dt)
+                        yield fc.command(s, (rot, state.p), reference)
+                loop.run(lift_off(), limit=spec.frames)
+        except (IKError, RecipeError) as exc:
+            stop = str(exc)
+        finally:
+            frames, stop = loop.frames, stop or loop.stop
+            log.event(stamp_ns(robot.read_state().stamp), "csds_end", frames=frames, segments=segments,
+                      plan_failures=failures, stop=stop, **counts)
+    counts["rejected_poses"] = contacts.rejected
+    return EpisodeResult(index=spec.index, path=path, frames=frames, segments=segments, plan_failures=failures,
+                         stop_reason=stop, wall_s=time.perf_counter() - begin, counts=counts)
+
+
+def _run_one(args: tuple[CsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
+    return run_episode(*args)
+
+
+def collect_csds(config: CsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
+                 progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
+    """Run all episodes (in `workers` processes) and return what they wrote."""
+    out = Path(out_dir)
+    check_run(config, out)
+    jobs = [(config, spec, out, backend) for spec in _specs(config)]
+    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)

@@ -1,0 +1,115 @@
+"""What every recipe shares: episodes seeded from (run seed, index), the output checks, and
+running the episodes in one process or several.
+
+An episode is one MCAP log. Episodes are independent, so they run the same in one process
+or in `workers` forked ones.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+
+from ftcollect.collect.recorder import LogError
+from ftcollect.errors import FtcollectError
+
+Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    index: int
+    seed: int
+    frames: int
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    index: int
+    path: Path
+    frames: int
+    segments: int                     # planned free-space motions
+    plan_failures: int
+    stop_reason: str | None
+    wall_s: float
+    counts: dict[str, int] = field(default_factory=dict)   # recipe-specific tallies
+
+
+def episode_specs(seed: int, frames: int, episode_frames: int) -> list[EpisodeSpec]:
+    """The episodes of a run: each seeded from (run seed, index) only."""
+    if frames < 1 or episode_frames < 1:
+        raise FtcollectError("frames and episode frames must be at least 1")
+    specs, left, k = [], frames, 0
+    while left > 0:
+        s = int(np.random.SeedSequence([seed, k]).generate_state(1)[0])
+        specs.append(EpisodeSpec(index=k, seed=s, frames=min(left, episode_frames)))
+        left -= episode_frames
+        k += 1
+    return specs
+
+
+def check_output(out_dir: Path, paths: Sequence[Path]) -> None:
+    """The output directory is writable and none of the logs exists yet."""
+    probe = out_dir / ".ftcollect_write_test"
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise LogError(f"cannot write to {out_dir}: {exc.strerror}; choose a writable --out") from exc
+    for p in paths:
+        if p.exists() or p.with_name(p.name + ".active").exists():
+            raise LogError(f"{p} exists; logs are never overwritten: choose another --out or --seed")
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    episodes: list[EpisodeResult]
+    wall_s: float
+    control_period: float
+
+    @property
+    def frames(self) -> int:
+        return sum(e.frames for e in self.episodes)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.frames * self.control_period / self.wall_s if self.wall_s > 0 else 0.0
+
+    def count(self, name: str) -> int:
+        return sum(e.counts.get(name, 0) for e in self.episodes)
+
+
+Job = TypeVar("Job")
+
+
+def run_episodes(jobs: Sequence[Job], run_one: Callable[[Job], EpisodeResult], control_period: float, *,
+                 workers: int = 1, progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
+    """Run `run_one` on every job (in `workers` processes), in order."""
+    begin = time.perf_counter()
+    results: list[EpisodeResult] = []
+    if workers <= 1:
+        for job in jobs:
+            results.append(run_one(job))
+            if progress:
+                progress(results[-1])
+    else:
+        with _pool_context().Pool(workers) as pool:
+            for r in pool.imap(run_one, jobs):
+                results.append(r)
+                if progress:
+                    progress(r)
+    return RunSummary(episodes=results, wall_s=time.perf_counter() - begin, control_period=control_period)
+
+
+def _pool_context():
+    # fork where the platform has it: the workers inherit the imported libraries (MuJoCo,
+    # Pinocchio, OMPL, the ROS type store) instead of importing them again (~1 s each)
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods else "spawn")

@@ -1,0 +1,156 @@
+"""Admittance force control on a position-controlled robot (the paper's Fig. 7).
+
+Each control period:
+
+    w        = the wrench the tool applies to the environment, in the task frame
+               (minus what the WrenchSource gives, moved to the tool tip and rotated)
+    e        = S (w_ref - w)                       S: the force-controlled axes (hybrid scheme)
+    M a + D v + K x = e                            a virtual mass-damper(-spring) per axis
+    p_cmd    = p_nom + R_F x[:3],  R_cmd = R_F exp(x[3:]) R_F^T R_nom
+    q_cmd    = one differential-IK step from the last command to (R_cmd, p_cmd)
+
+x is the offset of the commanded tool pose from the nominal one (what the recipe's motion
+says), in the task frame F: fixed in the base (e.g. a plate's contact frame, z into the
+plate) or moving with the tool (the pin-tip frame). Axes outside S follow the nominal pose;
+their offset decays with the spring (or stays, with K = 0). The velocity is integrated
+implicitly in the damping, stable for any D > 0, and limited, as is the offset.
+
+Reference and measured wrench are what the tool applies (pressing on a plate with 10 N is
++10 N along the contact frame's z), so a positive error moves the tool along that axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ftcollect.control.wrench import WrenchSource
+from ftcollect.planners.diff_ik import DifferentialIK
+from ftcollect.robot import RobotState
+from ftcollect.robots.model import RobotModel
+
+Vec6 = tuple[float, float, float, float, float, float]
+
+
+@dataclass(frozen=True)
+class AdmittanceGains:
+    """Per task axis (x, y, z, rx, ry, rz): kg / kg m^2, N s/m / Nm s/rad, N/m / Nm/rad."""
+
+    mass: Vec6 = (2.0, 2.0, 2.0, 0.02, 0.02, 0.02)
+    damping: Vec6 = (4000.0, 4000.0, 4000.0, 5.0, 5.0, 5.0)
+    stiffness: Vec6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    max_speed: float = 0.03             # m/s of the offset
+    max_angular_speed: float = 0.3      # rad/s
+    max_offset: float = 0.08            # m from the nominal pose
+    max_rotation: float = 0.3           # rad
+
+    def __post_init__(self) -> None:
+        if min(self.mass) <= 0 or min(self.damping) <= 0 or min(self.stiffness) < 0:
+            raise ValueError("admittance masses and damping must be > 0, stiffness >= 0")
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class Admittance:
+    """The virtual mass-damper-spring of the six task axes."""
+
+    def __init__(self, gains: AdmittanceGains, period: float) -> None:
+        self.period = period
+        self.set_gains(gains)
+        self.x = np.zeros(6)
+        self.v = np.zeros(6)
+
+    def set_gains(self, gains: AdmittanceGains) -> None:
+        self.gains = gains
+        self._m = np.asarray(gains.mass, dtype=float)
+        self._d = np.asarray(gains.damping, dtype=float)
+        self._k = np.asarray(gains.stiffness, dtype=float)
+        self._den = self._m + self.period * self._d
+
+    def reset(self) -> None:
+        self.x[:] = 0.0
+        self.v[:] = 0.0
+
+    def update(self, error: np.ndarray) -> np.ndarray:
+        """Advance one period under the wrench error (6,); returns the offset x (6,)."""
+        g, dt = self.gains, self.period
+        v = (self._m * self.v + dt * (error - self._k * self.x)) / self._den
+        _limit(v, 0, g.max_speed)
+        _limit(v, 3, g.max_angular_speed)
+        x = self.x + dt * v
+        _limit(x, 0, g.max_offset)
+        _limit(x, 3, g.max_rotation)
+        self.v = (x - self.x) / dt              # what the limits let through
+        self.x = x
+        return x
+
+
+def _limit(a: np.ndarray, start: int, bound: float) -> None:
+    n = float(np.sqrt(a[start] ** 2 + a[start + 1] ** 2 + a[start + 2] ** 2))
+    if n > bound:
+        a[start:start + 3] *= bound / n
+
+
+class ForceController:
+    """Admittance control of the tool tip of `model` from a WrenchSource.
+
+    `task_rotation` fixes the task frame in the base (3, 3); None makes it the nominal tool
+    frame (it moves with the tool). `selection`: the force-controlled axes.
+    """
+
+    def __init__(self, model: RobotModel, source: WrenchSource, gains: AdmittanceGains, period: float,
+                 *, selection: tuple[bool, ...] = (True,) * 6, task_rotation: np.ndarray | None = None,
+                 frame: str = "tool_tip") -> None:
+        self.model = model
+        self.source = source
+        self.period = period
+        self.admittance = Admittance(gains, period)
+        self.selection = np.asarray(selection, dtype=float)
+        self.task_rotation = None if task_rotation is None else np.asarray(task_rotation, dtype=float)
+        self.ik = DifferentialIK(model, frame)
+        r_ft, p_ft = model.frame_pose(np.zeros(model.nq), "ft_frame")
+        r_tip, p_tip = model.frame_pose(np.zeros(model.nq), frame)
+        self._r_tip_ft = r_tip.T @ r_ft                   # the sensor frame in the tip frame
+        tip = r_ft.T @ (p_tip - p_ft)                     # the tip in the sensor frame
+        # the wrench about the tip, from the one about the sensor origin: t - tip x f
+        self._to_tip = np.eye(6)
+        self._to_tip[3:, :3] = -np.array([[0.0, -tip[2], tip[1]], [tip[2], 0.0, -tip[0]],
+                                          [-tip[1], tip[0], 0.0]])
+        self.q_cmd: np.ndarray | None = None
+        self.wrench = np.zeros(6)      # the last measured applied wrench, task frame
+        self.error = np.zeros(6)
+
+    def reset(self, q: np.ndarray) -> None:
+        """Start from the robot at q: no offset, the command where the robot is."""
+        self.admittance.reset()
+        self.q_cmd = np.array(q, dtype=float)
+
+    def applied_wrench(self, state: RobotState, frame: np.ndarray) -> np.ndarray:
+        """What the tool applies, about the tip, in `frame` (3, 3 in base), from the source."""
+        r_tip, _ = self.ik.pose(state.position)
+        r_ft = r_tip @ self._r_tip_ft
+        w = self._to_tip @ self.source.wrench(state, r_ft)
+        # both halves rotated to the task frame at once; minus: what the tool applies
+        return -((w.reshape(2, 3) @ r_ft.T) @ frame).ravel()
+
+    def command(self, state: RobotState, nominal: tuple[np.ndarray, np.ndarray],
+                reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qd) setpoint for the next period: nominal tool pose (R, p) plus the admittance
+        offset driven by reference - measured applied wrench (task frame)."""
+        if self.q_cmd is None:
+            self.reset(state.position)
+        assert self.q_cmd is not None
+        r_nom, p_nom = nominal
+        frame = r_nom if self.task_rotation is None else self.task_rotation
+        self.wrench = self.applied_wrench(state, frame)
+        self.error = self.selection * (np.asarray(reference, dtype=float) - self.wrench)
+        x = self.admittance.update(self.error)
+        p = p_nom + frame @ x[:3]
+        r = frame @ pin.exp3(x[3:]) @ frame.T @ r_nom
+        q = self.ik.step(self.q_cmd, r, p)
+        qd = (q - self.q_cmd) / self.period
+        self.q_cmd = q
+        return q, qd
