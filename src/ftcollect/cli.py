@@ -222,6 +222,54 @@ def csds(ik_class: int, duration: str | None, frames: int | None, episode_s: str
                                                     progress=progress))
 
 
+@main.command("hgds")
+@_recipe_options("sphere50")
+@click.option("--orientation", is_flag=True, help="Comply in orientation too (the wrist turns with a twist).")
+def hgds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
+         workers: int, control_rate: float, tool: str, classes_file: str | None, orientation: bool) -> None:
+    """Hand-guiding dataset: the tool follows the operator's hand under admittance control,
+    within the class box; one MCAP log per episode (simulated robot)."""
+    from ftcollect.collect.episodes import episode_specs
+    from ftcollect.collect.hgds import HgdsConfig, collect_hgds
+    from ftcollect.robots.scene import ToolName
+    from ftcollect.sim.backend import sim_backend
+
+    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
+    config = HgdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
+                        episode_frames=per_episode, tool=cast(ToolName, tool), classes_file=classes_file,
+                        orientation=orientation)
+    _collect("hgds", total, period, len(episode_specs(seed, total, per_episode)), ik_class, seed, workers,
+             out_dir, lambda progress: collect_hgds(config, out_dir, sim_backend, workers=workers,
+                                                    progress=progress))
+
+
+@main.command("pids")
+@_recipe_options("pin20")
+@click.option("--push", type=click.FloatRange(min=0.1), default=5.0, show_default=True,
+              help="Reference force along the pin (N).")
+@click.option("--max-offset", type=click.FloatRange(min=0.0), default=2.0, show_default=True,
+              help="Largest start offset from the hole's axis (mm).")
+@click.option("--max-tilt", type=click.FloatRange(min=0.0, max=10.0), default=5.0, show_default=True,
+              help="Largest start tilt (degrees).")
+def pids(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
+         workers: int, control_rate: float, tool: str, classes_file: str | None, push: float, max_offset: float,
+         max_tilt: float) -> None:
+    """Pin-insertion dataset: insertion trials at the class's holes from a random misalignment,
+    under admittance control (descend, align, insert); one MCAP log per episode (simulated robot)."""
+    from ftcollect.collect.episodes import episode_specs
+    from ftcollect.collect.pids import PidsConfig, collect_pids
+    from ftcollect.robots.scene import ToolName
+    from ftcollect.sim.backend import sim_backend
+
+    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
+    config = PidsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
+                        episode_frames=per_episode, tool=cast(ToolName, tool), classes_file=classes_file,
+                        push=push, max_offset=max_offset / 1000, max_tilt_deg=max_tilt)
+    _collect("pids", total, period, len(episode_specs(seed, total, per_episode)), ik_class, seed, workers,
+             out_dir, lambda progress: collect_pids(config, out_dir, sim_backend, workers=workers,
+                                                    progress=progress))
+
+
 @main.command("info")
 @click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 def info(files: tuple[str, ...]) -> None:

@@ -91,5 +91,9 @@ class Operator(Protocol):
     def push_randomly(self, seed: int) -> None:
         """Start pushing on the tool at random (random directions, magnitudes, gaps)."""
 
+    def guide(self, seed: int) -> None:
+        """Start guiding the tool by hand: a smoothly varying pull or push that the robot,
+        under admittance control, follows (hand guiding)."""
+
     def hands_off(self) -> None:
         """Stop touching the robot."""

@@ -98,12 +98,16 @@ class ForceController:
     """Admittance control of the tool tip of `model` from a WrenchSource.
 
     `task_rotation` fixes the task frame in the base (3, 3); None makes it the nominal tool
-    frame (it moves with the tool). `selection`: the force-controlled axes.
+    frame (it moves with the tool). `selection`: the force-controlled axes. `bounds`: a box
+    (lo, hi, base frame, m) the commanded tip never leaves; the offset stops at its walls.
+    `compliance_centre`: torques are measured about the point this far (m) beyond the tip
+    along the frame's z axis; rotations turn about the tip.
     """
 
     def __init__(self, model: RobotModel, source: WrenchSource, gains: AdmittanceGains, period: float,
                  *, selection: tuple[bool, ...] = (True,) * 6, task_rotation: np.ndarray | None = None,
-                 frame: str = "tool_tip") -> None:
+                 frame: str = "tool_tip", bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                 compliance_centre: float = 0.0) -> None:
         self.model = model
         self.source = source
         self.period = period
@@ -114,11 +118,14 @@ class ForceController:
         r_ft, p_ft = model.frame_pose(np.zeros(model.nq), "ft_frame")
         r_tip, p_tip = model.frame_pose(np.zeros(model.nq), frame)
         self._r_tip_ft = r_tip.T @ r_ft                   # the sensor frame in the tip frame
-        tip = r_ft.T @ (p_tip - p_ft)                     # the tip in the sensor frame
+        # the point torques are taken about: the tip, or `compliance_centre` m beyond it along
+        # the frame's z (for a pin: inside the hole, where a remote-centre compliance sits)
+        tip = r_ft.T @ (p_tip - p_ft + r_tip[:, 2] * compliance_centre)
         # the wrench about the tip, from the one about the sensor origin: t - tip x f
         self._to_tip = np.eye(6)
         self._to_tip[3:, :3] = -np.array([[0.0, -tip[2], tip[1]], [tip[2], 0.0, -tip[0]],
                                           [-tip[1], tip[0], 0.0]])
+        self.bounds = None if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
         self.q_cmd: np.ndarray | None = None
         self.wrench = np.zeros(6)      # the last measured applied wrench, task frame
         self.error = np.zeros(6)
@@ -149,6 +156,14 @@ class ForceController:
         self.error = self.selection * (np.asarray(reference, dtype=float) - self.wrench)
         x = self.admittance.update(self.error)
         p = p_nom + frame @ x[:3]
+        if self.bounds is not None:
+            inside = np.clip(p, *self.bounds)
+            if not np.array_equal(inside, p):          # at a wall: stop there, no push into it
+                a = self.admittance                    # x is a.x: clamp it, and v with it
+                before = x[:3] - a.v[:3] * self.period
+                x[:3] = frame.T @ (inside - p_nom)
+                a.v[:3] = (x[:3] - before) / self.period
+                p = inside
         r = frame @ pin.exp3(x[3:]) @ frame.T @ r_nom
         q = self.ik.step(self.q_cmd, r, p)
         qd = (q - self.q_cmd) / self.period

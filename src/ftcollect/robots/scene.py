@@ -81,13 +81,16 @@ class Plate:
 
 @dataclass(frozen=True)
 class Hole:
-    """A hole fixture: a ring of boxes around a bore. `pos` is the centre of its top rim."""
+    """A hole fixture: a ring of boxes around a bore. `pos` is the centre of its top rim.
+    `chamfer`: the width of a 45 degree lead-in at the rim (m; 0 = a sharp edge), a cone of
+    tilted boxes that guides a pin landing off centre into the bore."""
 
     pos: tuple[float, float, float] = (0.45, 0.0, 0.025)
     diameter: float = 0.0201
     depth: float = 0.025
     segments: int = 16
     wall: float = 0.010
+    chamfer: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -158,6 +161,14 @@ def _read_xml(*parts: str) -> ET.Element:
 
 def _fmt(*values: float) -> str:
     return " ".join(repr(float(v)) for v in values)
+
+
+def _quat_mul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Hamilton product a * b of (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
 
 
 def _rpy_quat(rpy_deg: tuple[float, float, float]) -> tuple[float, float, float, float]:
@@ -235,14 +246,34 @@ def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple
         # box width so neighbouring boxes overlap at the inner face; the bore is the polygon
         # whose inscribed circle has the hole's radius
         width = 2 * (r_in + h.wall) * math.tan(math.pi / h.segments) * 1.05
+        ch = h.chamfer
+        if not 0.0 <= ch < min(h.wall, h.depth) / 2:
+            raise RobotDescriptionError(f"hole chamfer {ch} m must be >= 0 and below half the wall and depth")
         for s in range(h.segments):
             a = 2 * math.pi * s / h.segments
+            ca, sa = math.cos(a), math.sin(a)
+            yaw = (math.cos(a / 2), 0, 0, math.sin(a / 2))
             rc = r_in + h.wall / 2
-            name = f"hole{k}_wall{s:02d}"
-            _fixture_geom(body, name, type="box", size=_fmt(h.wall / 2, width / 2, h.depth / 2),
-                          pos=_fmt(rc * math.cos(a), rc * math.sin(a), -h.depth / 2),
-                          quat=_fmt(math.cos(a / 2), 0, 0, math.sin(a / 2)), rgba="0.7 0.7 0.72 1")
+            name = f"hole{k}_wall{s:02d}"          # the bore's wall, below the lead-in
+            _fixture_geom(body, name, type="box", size=_fmt(h.wall / 2, width / 2, (h.depth - ch) / 2),
+                          pos=_fmt(rc * ca, rc * sa, -(h.depth + ch) / 2), quat=_fmt(*yaw), rgba="0.7 0.7 0.72 1")
             fixtures.append((name, "hole"))
+            if ch > 0:
+                # the rim beyond the lead-in, and the lead-in: a box tilted 45 degrees about the
+                # tangent, its inner face the cone from (r_in, -ch) to (r_in + ch, 0)
+                top = f"hole{k}_rim{s:02d}"
+                rr = r_in + ch + (h.wall - ch) / 2
+                _fixture_geom(body, top, type="box", size=_fmt((h.wall - ch) / 2, width / 2, ch / 2),
+                              pos=_fmt(rr * ca, rr * sa, -ch / 2), quat=_fmt(*yaw), rgba="0.7 0.7 0.72 1")
+                thick = ch                          # the cone boxes' thickness behind the face
+                face = (r_in + ch / 2, -ch / 2)
+                centre_r, centre_z = face[0] + thick / 2 / math.sqrt(2), face[1] - thick / 2 / math.sqrt(2)
+                tilt = _quat_mul(yaw, (math.cos(math.pi / 8), 0, math.sin(math.pi / 8), 0))
+                cone = f"hole{k}_chamfer{s:02d}"
+                _fixture_geom(body, cone, type="box", size=_fmt(thick / 2, width / 2, ch / math.sqrt(2)),
+                              pos=_fmt(centre_r * ca, centre_r * sa, centre_z), quat=_fmt(*tilt),
+                              rgba="0.75 0.72 0.66 1")
+                fixtures += [(top, "hole"), (cone, "hole")]
         name = f"hole{k}_bottom"
         _fixture_geom(body, name, type="box", size=_fmt(r_in + h.wall, r_in + h.wall, 0.005),
                       pos=_fmt(0, 0, -h.depth - 0.005), rgba="0.7 0.7 0.72 1")

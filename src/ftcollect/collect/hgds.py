@@ -1,0 +1,148 @@
+"""hgds: the hand-guiding recipe (the paper's HGDS). The tool complies with the operator's
+hand under the admittance law in 3-D (orientation too, optionally), within the class box:
+the robot's motion follows the wrench, which is what makes these data unlike fsds.
+
+After a planned, unrecorded move to the class's nominal posture and the recorded still
+hold (the F/T tare), the operator guides (the sim's guiding hand; on a real robot, a
+person) while the controller, fed by the tared F/T sensor, moves the tip along the force.
+The reference is zero (logged on /reference/wrench, base frame at the tip); the tip stops
+at the box's walls. Runs on any Robot + Operator pair a backend builds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
+                                       episode_specs, run_episodes)
+from ftcollect.collect.recorder import LogWriter
+from ftcollect.collect.runner import TickLoop, stamp_ns
+from ftcollect.control.admittance import AdmittanceGains, ForceController
+from ftcollect.control.safety import SafetyLimits, SafetyMonitor
+from ftcollect.control.wrench import FTWrenchSource
+from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner, PlanningError,
+                                get_class, load_ik_classes, time_parametrize)
+from ftcollect.robot import GroundTruth
+from ftcollect.robots.scene import ToolName
+
+# a light hand moves the tool: 10 N -> 4 cm/s, at most 5 cm/s; the wrist turns at 2 Nm -> 0.5 rad/s
+GUIDING = AdmittanceGains(mass=(2.0,) * 3 + (0.02,) * 3, damping=(250.0,) * 3 + (4.0,) * 3,
+                          max_speed=0.05, max_angular_speed=0.5, max_offset=1.0, max_rotation=0.5)
+
+
+@dataclass(frozen=True)
+class HgdsConfig:
+    ik_class: int = 1
+    frames: int = 6000
+    episode_frames: int = 6000
+    seed: int = 0
+    control_period: float = 0.010
+    tool: ToolName = "sphere50"
+    orientation: bool = False          # comply in orientation too (a twisting hand turns the wrist)
+    gains: AdmittanceGains = GUIDING
+    still_s: float = 1.0
+    classes_file: str | None = None
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
+
+
+def episode_path(out_dir: Path, config: HgdsConfig, spec: EpisodeSpec) -> Path:
+    return out_dir / f"hgds_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
+
+
+def _specs(config: HgdsConfig) -> list[EpisodeSpec]:
+    return episode_specs(config.seed, config.frames, config.episode_frames)
+
+
+def _metadata(config: HgdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
+    tool = model.tool
+    return {
+        "recipe": "hgds", "config": asdict(config), "ik_class": config.ik_class,
+        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
+        "robot": model.params.name, "model_hash": model.model_hash,
+        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
+        "ft_frame": "ft_frame", "control_period": config.control_period, "reference_frame": "base_at_tip",
+    }
+
+
+def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
+    begin = time.perf_counter()
+    cfg = config
+    c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
+    model, robot, operator = backend(c.scene(cfg.tool), spec.seed, cfg.control_period)
+    operator.hands_off()
+    dt = cfg.control_period
+    ik = ArmIK(model)
+    monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, cfg.safety,
+                            tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
+    path = episode_path(out_dir, cfg, spec)
+    stop: str | None = None
+    segments = 0
+    reference = np.zeros(6)
+    with robot, LogWriter(path, _metadata(cfg, spec, model), model.joint_names,
+                          with_truth=isinstance(robot, GroundTruth), with_reference=True,
+                          reference_frame="base_at_tip") as log:
+        loop = TickLoop(robot, monitor, log, reference)
+        try:
+            goal = np.asarray(c.nominal, dtype=float)
+            try:
+                plan = JointPlanner(CollisionChecker(model)).plan(robot.read_state().position, goal, seed=spec.seed)
+            except PlanningError as exc:
+                raise IKError(f"cannot reach the nominal posture of IK class {c.id}: {exc}") from exc
+            traj = time_parametrize(plan.waypoints, JointLimits.low_speed(model.params, 0.3), dt)
+            TickLoop(robot).run(zip(traj.q, traj.qd))                        # not recorded
+            segments += 1
+            log.event(stamp_ns(loop.state.stamp), "hgds_start", ik_class=cfg.ik_class, episode=spec.index)
+            still = int(round(cfg.still_s / dt))
+            readings, rotations = [], []
+            log.event(stamp_ns(loop.state.stamp), "still_start")
+
+            def held() -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
+                for _ in range(still):
+                    s = robot.read_state()
+                    readings.append(s.wrench)
+                    rotations.append(model.sensor_rotation(s.position))
+                    yield goal, None
+            loop.run(held(), limit=spec.frames)
+            log.event(stamp_ns(loop.state.stamp), "still_end")
+            source = FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations)) if readings \
+                else FTWrenchSource(model.tool)
+            selection = (True,) * 6 if cfg.orientation else (True, True, True, False, False, False)
+            fc = ForceController(model, source, cfg.gains, dt, selection=selection, task_rotation=np.eye(3),
+                                 bounds=(c.box_min, c.box_max))
+            s = robot.read_state()
+            fc.reset(s.position)
+            nominal = fc.ik.pose(s.position)
+            operator.guide(spec.seed)
+            log.event(stamp_ns(s.stamp), "guide_start", orientation=cfg.orientation)
+
+            def guided() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                while True:
+                    yield fc.command(robot.read_state(), nominal, reference)
+            loop.run(guided(), limit=spec.frames)
+        except IKError as exc:
+            stop = str(exc)
+        finally:
+            frames, stop = loop.frames, stop or loop.stop
+            operator.hands_off()
+            log.event(stamp_ns(robot.read_state().stamp), "hgds_end", frames=frames, stop=stop)
+    return EpisodeResult(index=spec.index, path=path, frames=frames, segments=segments, plan_failures=0,
+                         stop_reason=stop, wall_s=time.perf_counter() - begin)
+
+
+def _run_one(args: tuple[HgdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
+    return run_episode(*args)
+
+
+def collect_hgds(config: HgdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
+                 progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
+    out = Path(out_dir)
+    get_class(load_ik_classes(config.classes_file), config.ik_class)
+    check_output(out, [episode_path(out, config, s) for s in _specs(config)])
+    jobs = [(config, spec, out, backend) for spec in _specs(config)]
+    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)

@@ -1,0 +1,51 @@
+"""Pin insertion: an aligned pin goes in, a pin that cannot go in is called a jam and the
+recipe moves on, and the logs convert."""
+
+from __future__ import annotations
+
+import numpy as np
+from click.testing import CliRunner
+
+from ftcollect.cli import main
+from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.robots.scene import data_path
+
+
+def _outcomes(path) -> list[dict]:
+    return [e for _, e in read_log(path).events if e["event"] in ("success", "failure")]
+
+
+def test_aligned_pins_insert_to_full_depth_within_the_force_ceiling(tmp_path):
+    result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "40s", "--max-offset", "0",
+                                       "--max-tilt", "0", "--seed", "1", "--out", str(tmp_path / "logs")])
+    assert result.exit_code == 0, result.output
+    path = next((tmp_path / "logs").glob("pids_ik1_*.mcap"))
+    outcomes = _outcomes(path)
+    assert len(outcomes) >= 3 and all(o["outcome"] == "inserted" for o in outcomes), outcomes
+    assert all(o["depth_mm"] >= 18.0 for o in outcomes)
+    log = read_log(path)
+    holes = {tuple(e["hole"]) for _, e in log.events if e["event"] == "trial_start"}
+    assert len(holes) >= 3                                         # several holes of the class
+    ft = log.topics["/sim/external_wrench"].values[:, :3]
+    assert np.linalg.norm(ft, axis=1).max() < 120.0                # the trial ceiling, never reached
+    ref = log.topics["/reference/wrench"].values
+    assert len(ref) == len(log.topics["/joint_states"].time) and ref[:, 2].max() == 5.0
+    result = CliRunner().invoke(main, ["convert", str(tmp_path / "logs"), "--name", "pi", "--version", "1.0.0",
+                                       "--out", str(tmp_path / "reg")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "reg" / "pi" / "1.0.0" / "data" / "pids_ik1").is_dir()
+
+
+def test_a_pin_that_cannot_go_in_is_a_logged_jam_and_the_recipe_goes_on(tmp_path):
+    # the class-1 holes made 0.2 mm narrower than the pin: no insertion can succeed
+    text = (data_path("vs060", "ik_classes.toml").read_text()
+            .replace("chamfer = 0.0025 }", "chamfer = 0.0025, diameter = 0.0198 }"))
+    classes = tmp_path / "narrow.toml"
+    classes.write_text(text)
+    result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "50s", "--max-offset", "0",
+                                       "--max-tilt", "0", "--classes", str(classes), "--out", str(tmp_path / "logs")])
+    assert result.exit_code == 0, result.output
+    outcomes = _outcomes(next((tmp_path / "logs").glob("*.mcap")))
+    assert len(outcomes) >= 2, outcomes                            # it moved on to the next hole
+    assert all(o["outcome"] == "jammed" and o["depth_mm"] < 3.0 for o in outcomes), outcomes
+    assert all(o["seconds"] < 15.0 for o in outcomes)              # the 10 s stall rule, not the timeout
