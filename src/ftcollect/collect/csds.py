@@ -23,23 +23,20 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
-                                       episode_specs, run_episodes)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
+                                       log_metadata, log_path, move_planned)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.errors import FtcollectError
 from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, IKError, JointLimits, JointPlanner,
-                                PlanningError, get_class, load_ik_classes, time_parametrize)
+                                get_class, load_ik_classes)
 from ftcollect.robot import GroundTruth
-from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import ToolName
 
 NORMAL = 2                                     # the contact frame's z: into the plate
@@ -115,30 +112,10 @@ class Plane:
         return -self.rotation[:, 2]
 
 
-def episode_path(out_dir: Path, config: CsdsConfig, spec: EpisodeSpec) -> Path:
-    return out_dir / f"csds_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
-
-
-def _specs(config: CsdsConfig) -> list[EpisodeSpec]:
-    return episode_specs(config.seed, config.frames, config.episode_frames)
-
-
-def check_run(config: CsdsConfig, out_dir: Path) -> None:
-    """What can be known wrong before the robot moves: the class, its plate, the output."""
+def check_run(config: CsdsConfig) -> None:
+    """What can be known wrong before the robot moves: the class and its plate."""
     c = get_class(load_ik_classes(config.classes_file), config.ik_class)
     Plane.of(c, config.plate_margin)
-    check_output(out_dir, [episode_path(out_dir, config, s) for s in _specs(config)])
-
-
-def _metadata(config: CsdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
-    tool = model.tool
-    return {
-        "recipe": "csds", "config": asdict(config), "ik_class": config.ik_class,
-        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
-        "robot": model.params.name, "model_hash": model.model_hash,
-        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
-        "ft_frame": "ft_frame", "control_period": config.control_period, "reference_frame": "plate_contact",
-    }
 
 
 class _Contacts:
@@ -216,12 +193,12 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     safety = SafetyLimits(**{**asdict(cfg.safety), "max_force": min(cfg.safety.max_force, cfg.contact_ceiling)})
     monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, safety,
                             tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
-    path = episode_path(out_dir, cfg, spec)
+    path = log_path(out_dir, "csds", cfg, spec)
     counts = {"contacts": 0, "no_contact": 0, "references": 0}
     segments = failures = 0
     stop: str | None = None
     redraw = max(1, int(round(cfg.redraw_s / dt)))
-    with robot, LogWriter(path, _metadata(cfg, spec, model), model.joint_names,
+    with robot, LogWriter(path, log_metadata("csds", cfg, spec, model, reference_frame="plate_contact"), model.joint_names,
                           with_truth=isinstance(robot, GroundTruth), with_reference=True,
                           reference_frame="plate_contact") as log:
         reference = np.zeros(6)             # what the tool should apply, contact frame
@@ -229,39 +206,17 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 
         def move_to(q_goal: np.ndarray, lim: JointLimits, record: bool) -> bool:
             nonlocal segments, failures
-            q0 = robot.read_state().position
-            try:
-                plan = planner.plan(q0, q_goal, seed=int(rng.integers(2 ** 31)))
-            except PlanningError:
-                failures += 1
-                return False
-            traj = time_parametrize(plan.waypoints, lim, dt)
-            segments += 1
-            reference[:] = 0.0
-            (loop if record else TickLoop(robot)).run(zip(traj.q, traj.qd), limit=spec.frames if record else None)
-            return True
+            ok = move_planned(loop, planner, q_goal, lim, dt, int(rng.integers(2 ** 31)), record=record,
+                              limit=spec.frames)
+            segments, failures = segments + ok, failures + (not ok)
+            return ok
 
         try:
             uv, uv_next, rot, q_above = contacts.next(None, np.asarray(c.nominal))
             if not move_to(q_above, approach_limits, record=False):
                 raise RecipeError("cannot plan from the start to the first contact point")
             log.event(stamp_ns(loop.state.stamp), "csds_start", ik_class=cfg.ik_class, episode=spec.index)
-            # the still hold: the tare of the F/T sensor, also what the converter removes
-            still = int(round(cfg.still_s / dt))
-            hold_q = loop.state.position
-            log.event(stamp_ns(loop.state.stamp), "still_start")
-            readings, rotations = [], []
-
-            def held() -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
-                for _ in range(still):
-                    s = robot.read_state()
-                    readings.append(s.wrench)
-                    rotations.append(model.sensor_rotation(s.position))
-                    yield hold_q, None
-            loop.run(held(), limit=spec.frames)
-            log.event(stamp_ns(loop.state.stamp), "still_end")
-            source = FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations)) if readings \
-                else FTWrenchSource(model.tool)
+            source = hold_still(loop, model, loop.state.position, cfg.still_s, dt, spec.frames)
             fc = ForceController(model, source, cfg.gains, dt, selection=PRESS, task_rotation=plane.rotation)
             lo, hi = cfg.force_range
             first = True
@@ -359,7 +314,5 @@ def _run_one(args: tuple[CsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResu
 def collect_csds(config: CsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     """Run all episodes (in `workers` processes) and return what they wrote."""
-    out = Path(out_dir)
-    check_run(config, out)
-    jobs = [(config, spec, out, backend) for spec in _specs(config)]
-    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)
+    check_run(config)
+    return collect(_run_one, "csds", config, out_dir, backend, workers=workers, progress=progress)

@@ -9,15 +9,18 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
 
 from ftcollect.collect.recorder import LogError
+from ftcollect.collect.runner import TickLoop, stamp_ns
+from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.errors import FtcollectError
+from ftcollect.planners import JointLimits, JointPlanner, PlanningError, time_parametrize
 
 Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
 
@@ -113,3 +116,72 @@ def _pool_context():
     # Pinocchio, OMPL, the ROS type store) instead of importing them again (~1 s each)
     methods = mp.get_all_start_methods()
     return mp.get_context("fork" if "fork" in methods else "spawn")
+
+
+def log_path(out_dir: Path, recipe: str, config: Any, spec: EpisodeSpec) -> Path:
+    """NAME of an episode's log: RECIPE_ikCLASS_sSEED_eINDEX.mcap."""
+    return out_dir / f"{recipe}_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
+
+
+def log_metadata(recipe: str, config: Any, spec: EpisodeSpec, model: Any, **extra: Any) -> dict[str, Any]:
+    """The `ftcollect` metadata record of an episode's log."""
+    tool = model.tool
+    return {
+        "recipe": recipe, "config": asdict(config), "ik_class": config.ik_class,
+        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
+        "robot": model.params.name, "model_hash": model.model_hash,
+        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
+        "ft_frame": "ft_frame", "control_period": config.control_period, **extra,
+    }
+
+
+def hold_still(loop: TickLoop, model: Any, q: np.ndarray, seconds: float, period: float,
+               limit: int) -> FTWrenchSource:
+    """The recorded, hands-off hold each episode starts with (events still_start/still_end):
+    what the converter removes the F/T bias on, and the tared sensor a force controller uses."""
+    log = loop.log
+    assert log is not None
+    robot = loop.robot
+    readings, rotations = [], []
+
+    def held() -> Iterator[tuple[np.ndarray, None]]:
+        for _ in range(int(round(seconds / period))):
+            s = robot.read_state()
+            if s.wrench is not None:
+                readings.append(s.wrench)
+                rotations.append(model.sensor_rotation(s.position))
+            yield q, None
+    log.event(stamp_ns(loop.state.stamp), "still_start")
+    loop.run(held(), limit=limit)
+    log.event(stamp_ns(loop.state.stamp), "still_end")
+    if not readings:
+        return FTWrenchSource(model.tool)
+    return FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations))
+
+
+def collect(run_one: Callable[[Any], EpisodeResult], recipe: str, config: Any, out_dir: str | Path,
+            backend: Backend, *, workers: int = 1, progress: Callable[[EpisodeResult], None] | None = None
+            ) -> RunSummary:
+    """Check the output, then run every episode of `config` (a recipe config with seed,
+    frames and episode_frames) in `workers` processes."""
+    out = Path(out_dir)
+    specs = episode_specs(config.seed, config.frames, config.episode_frames)
+    check_output(out, [log_path(out, recipe, config, s) for s in specs])
+    jobs = [(config, spec, out, backend) for spec in specs]
+    return run_episodes(jobs, run_one, config.control_period, workers=workers, progress=progress)
+
+
+def move_planned(loop: TickLoop, planner: JointPlanner, goal: np.ndarray, limits: JointLimits, period: float,
+                 seed: int, *, record: bool = True, limit: int | None = None) -> bool:
+    """Plan from where the robot is to `goal`, time it and run it (recorded through `loop`,
+    or not); the reference, if any, is zero meanwhile. False when no plan was found."""
+    robot = loop.robot
+    try:
+        plan = planner.plan(robot.read_state().position, goal, seed=seed)
+    except PlanningError:
+        return False
+    traj = time_parametrize(plan.waypoints, limits, period)
+    if loop.reference is not None:
+        loop.reference[:] = 0.0
+    (loop if record else TickLoop(robot)).run(zip(traj.q, traj.qd), limit=limit if record else None)
+    return True

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
-                                       run_episodes)
+                                       hold_still, log_metadata, log_path, run_episodes)
 from ftcollect.collect.episodes import episode_specs as specs_of
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
@@ -51,7 +50,7 @@ def episode_specs(config: FsdsConfig) -> list[EpisodeSpec]:
 
 
 def episode_path(out_dir: Path, config: FsdsConfig, spec: EpisodeSpec) -> Path:
-    return out_dir / f"fsds_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
+    return log_path(out_dir, "fsds", config, spec)
 
 
 def check_run(config: FsdsConfig, out_dir: Path) -> None:
@@ -63,17 +62,6 @@ def check_run(config: FsdsConfig, out_dir: Path) -> None:
     model = RobotModel.load(c.scene(config.tool))
     PoseSampler(c, classes, model, seed=episode_specs(config)[0].seed).sample()
     check_output(out_dir, [episode_path(out_dir, config, spec) for spec in episode_specs(config)])
-
-
-def _metadata(config: FsdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
-    tool = model.tool
-    return {
-        "recipe": "fsds", "config": asdict(config), "ik_class": config.ik_class,
-        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
-        "robot": model.params.name, "model_hash": model.model_hash,
-        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
-        "ft_frame": "ft_frame", "control_period": config.control_period,
-    }
 
 
 def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
@@ -97,7 +85,7 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     segments = failures = 0
     stop: str | None = None
     rng = np.random.default_rng(spec.seed)
-    with robot, LogWriter(path, _metadata(config, spec, model), model.joint_names, with_truth=has_truth) as log:
+    with robot, LogWriter(path, log_metadata("fsds", config, spec, model), model.joint_names, with_truth=has_truth) as log:
         q = robot.read_state().position
 
         def motions() -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -121,12 +109,9 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             TickLoop(robot).run(zip(*next(moves)))           # to the class region, unrecorded
             log.event(stamp_ns(loop.state.stamp), "fsds_start", ik_class=config.ik_class, episode=spec.index)
             # a still, hands-off hold first: what the converter tares the F/T sensor on
-            still = int(round(config.still_seconds / config.control_period))
-            if still > 0:
-                q_hold = loop.state.position
-                log.event(stamp_ns(loop.state.stamp), "still_start")
-                loop.run(((q_hold, None) for _ in range(still)), limit=min(still, spec.frames))
-                log.event(stamp_ns(loop.state.stamp), "still_end")
+            if config.still_seconds > 0:
+                hold_still(loop, model, loop.state.position, config.still_seconds, config.control_period,
+                           spec.frames)
             if config.pushes:
                 operator.push_randomly(spec.seed)
             while loop.frames < spec.frames and loop.stop is None:

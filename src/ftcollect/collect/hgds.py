@@ -13,19 +13,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
-                                       episode_specs, run_episodes)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
+                                       log_metadata, log_path)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner, PlanningError,
                                 get_class, load_ik_classes, time_parametrize)
 from ftcollect.robot import GroundTruth
@@ -51,25 +49,6 @@ class HgdsConfig:
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
-def episode_path(out_dir: Path, config: HgdsConfig, spec: EpisodeSpec) -> Path:
-    return out_dir / f"hgds_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
-
-
-def _specs(config: HgdsConfig) -> list[EpisodeSpec]:
-    return episode_specs(config.seed, config.frames, config.episode_frames)
-
-
-def _metadata(config: HgdsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
-    tool = model.tool
-    return {
-        "recipe": "hgds", "config": asdict(config), "ik_class": config.ik_class,
-        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
-        "robot": model.params.name, "model_hash": model.model_hash,
-        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
-        "ft_frame": "ft_frame", "control_period": config.control_period, "reference_frame": "base_at_tip",
-    }
-
-
 def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
     begin = time.perf_counter()
     cfg = config
@@ -80,11 +59,11 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     ik = ArmIK(model)
     monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, cfg.safety,
                             tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
-    path = episode_path(out_dir, cfg, spec)
+    path = log_path(out_dir, "hgds", cfg, spec)
     stop: str | None = None
     segments = 0
     reference = np.zeros(6)
-    with robot, LogWriter(path, _metadata(cfg, spec, model), model.joint_names,
+    with robot, LogWriter(path, log_metadata("hgds", cfg, spec, model, reference_frame="base_at_tip"), model.joint_names,
                           with_truth=isinstance(robot, GroundTruth), with_reference=True,
                           reference_frame="base_at_tip") as log:
         loop = TickLoop(robot, monitor, log, reference)
@@ -98,20 +77,7 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             TickLoop(robot).run(zip(traj.q, traj.qd))                        # not recorded
             segments += 1
             log.event(stamp_ns(loop.state.stamp), "hgds_start", ik_class=cfg.ik_class, episode=spec.index)
-            still = int(round(cfg.still_s / dt))
-            readings, rotations = [], []
-            log.event(stamp_ns(loop.state.stamp), "still_start")
-
-            def held() -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
-                for _ in range(still):
-                    s = robot.read_state()
-                    readings.append(s.wrench)
-                    rotations.append(model.sensor_rotation(s.position))
-                    yield goal, None
-            loop.run(held(), limit=spec.frames)
-            log.event(stamp_ns(loop.state.stamp), "still_end")
-            source = FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations)) if readings \
-                else FTWrenchSource(model.tool)
+            source = hold_still(loop, model, goal, cfg.still_s, dt, spec.frames)
             selection = (True,) * 6 if cfg.orientation else (True, True, True, False, False, False)
             fc = ForceController(model, source, cfg.gains, dt, selection=selection, task_rotation=np.eye(3),
                                  bounds=(c.box_min, c.box_max))
@@ -141,8 +107,5 @@ def _run_one(args: tuple[HgdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResu
 
 def collect_hgds(config: HgdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
-    out = Path(out_dir)
     get_class(load_ik_classes(config.classes_file), config.ik_class)
-    check_output(out, [episode_path(out, config, s) for s in _specs(config)])
-    jobs = [(config, spec, out, backend) for spec in _specs(config)]
-    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)
+    return collect(_run_one, "hgds", config, out_dir, backend, workers=workers, progress=progress)

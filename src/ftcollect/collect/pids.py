@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -32,15 +32,14 @@ import numpy as np
 import pinocchio as pin
 
 from ftcollect.collect.csds import RecipeError
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
-                                       episode_specs, run_episodes)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
+                                       log_metadata, log_path, move_planned)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.control.wrench import FTWrenchSource
-from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner, PlanningError,
-                                get_class, load_ik_classes, time_parametrize)
+from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
+                                get_class, load_ik_classes)
 from ftcollect.robot import GroundTruth
 from ftcollect.robots.scene import ToolName
 
@@ -87,25 +86,6 @@ class PidsConfig:
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
-def episode_path(out_dir: Path, config: PidsConfig, spec: EpisodeSpec) -> Path:
-    return out_dir / f"pids_ik{config.ik_class}_s{config.seed}_e{spec.index:04d}.mcap"
-
-
-def _specs(config: PidsConfig) -> list[EpisodeSpec]:
-    return episode_specs(config.seed, config.frames, config.episode_frames)
-
-
-def _metadata(config: PidsConfig, spec: EpisodeSpec, model: Any) -> dict[str, Any]:
-    tool = model.tool
-    return {
-        "recipe": "pids", "config": asdict(config), "ik_class": config.ik_class,
-        "seed": config.seed, "episode": spec.index, "episode_seed": spec.seed,
-        "robot": model.params.name, "model_hash": model.model_hash,
-        "tool": {"name": tool.name, "mass": tool.mass, "com": tool.com.tolist(), "tip": tool.tip.tolist()},
-        "ft_frame": "ft_frame", "control_period": config.control_period, "reference_frame": "pin_tip",
-    }
-
-
 @dataclass
 class _Trial:
     depth: float = -1.0            # m of the pin's end below the rim
@@ -131,13 +111,13 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, cfg.safety,
                             tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
     rng = np.random.default_rng(spec.seed)
-    path = episode_path(out_dir, cfg, spec)
+    path = log_path(out_dir, "pids", cfg, spec)
     counts = {"trials": 0, "inserted": 0, "failed": 0}
     segments = failures = 0
     stop: str | None = None
     reference = np.zeros(6)
     down = np.diag([1.0, -1.0, -1.0])            # the pin along -z of the base
-    with robot, LogWriter(path, _metadata(cfg, spec, model), model.joint_names,
+    with robot, LogWriter(path, log_metadata("pids", cfg, spec, model, reference_frame="pin_tip"), model.joint_names,
                           with_truth=isinstance(robot, GroundTruth), with_reference=True,
                           reference_frame="pin_tip") as log:
         loop = TickLoop(robot, monitor, log, reference)
@@ -172,16 +152,10 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 
         def move_to(q_goal: np.ndarray, record: bool) -> bool:
             nonlocal segments, failures
-            try:
-                plan = planner.plan(robot.read_state().position, q_goal, seed=int(rng.integers(2 ** 31)))
-            except PlanningError:
-                failures += 1
-                return False
-            traj = time_parametrize(plan.waypoints, limits, dt)
-            segments += 1
-            reference[:] = 0.0
-            (loop if record else TickLoop(robot)).run(zip(traj.q, traj.qd), limit=spec.frames if record else None)
-            return True
+            ok = move_planned(loop, planner, q_goal, limits, dt, int(rng.integers(2 ** 31)), record=record,
+                              limit=spec.frames)
+            segments, failures = segments + ok, failures + (not ok)
+            return ok
 
         try:
             holes = list(c.holes)
@@ -189,19 +163,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             if not move_to(q_start, record=False):
                 raise RecipeError("cannot plan from the start to the first hole")
             log.event(stamp_ns(loop.state.stamp), "pids_start", ik_class=cfg.ik_class, episode=spec.index)
-            readings, rotations = [], []
-            log.event(stamp_ns(loop.state.stamp), "still_start")
-
-            def held() -> Iterator[tuple[np.ndarray, np.ndarray | None]]:
-                for _ in range(int(round(cfg.still_s / dt))):
-                    s = robot.read_state()
-                    readings.append(s.wrench)
-                    rotations.append(model.sensor_rotation(s.position))
-                    yield q_start, None
-            loop.run(held(), limit=spec.frames)
-            log.event(stamp_ns(loop.state.stamp), "still_end")
-            source = FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations)) if readings \
-                else FTWrenchSource(model.tool)
+            source = hold_still(loop, model, q_start, cfg.still_s, dt, spec.frames)
             fc = ForceController(model, source, cfg.descend, dt, selection=CONTROLLED,
                                  compliance_centre=cfg.compliance_centre)
             trial_frames = int(round(cfg.trial_timeout_s / dt))
@@ -293,10 +255,7 @@ def _run_one(args: tuple[PidsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResu
 
 def collect_pids(config: PidsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
-    out = Path(out_dir)
     c = get_class(load_ik_classes(config.classes_file), config.ik_class)
     if not c.holes:
         raise RecipeError(f"IK class {c.id} has no holes: pids needs one (holes = [...] in the class file)")
-    check_output(out, [episode_path(out, config, s) for s in _specs(config)])
-    jobs = [(config, spec, out, backend) for spec in _specs(config)]
-    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)
+    return collect(_run_one, "pids", config, out_dir, backend, workers=workers, progress=progress)
