@@ -21,6 +21,7 @@ demo: $(VENV)/.installed
 	$(BIN)/ftcollect sim-check --seconds 10
 	rm -rf $(DEMO)
 	$(BIN)/ftcollect fsds --ik-class 1 --duration 5m --episode 20s --seed 0 --workers 2 --out $(DEMO)/logs
+	$(BIN)/ftcollect csds --ik-class 1 --duration 2m --episode 40s --hold 10s --seed 0 --workers 2 --out $(DEMO)/logs
 	$(BIN)/ftcollect info $(DEMO)/logs/fsds_ik1_s0_e0000.mcap
 	$(BIN)/ftcollect convert $(DEMO)/logs --name demo --version 0.1.0 --out $(DEMO)/registry
 	$(BIN)/ftcollect datasets verify $(DEMO)/registry/demo/0.1.0
@@ -28,6 +29,10 @@ demo: $(VENV)/.installed
 		--epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256
 	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 \
 		--split test --out $(DEMO)/eval
+	$(BIN)/ftcollect finetune --from $(DEMO)/runs/mlp256 --data $(DEMO)/registry/demo/0.1.0 --configs csds_ik1 \
+		--base-share 0.2 --epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256-csds
+	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --model $(DEMO)/runs/mlp256-csds \
+		--data $(DEMO)/registry/demo/0.1.0 --configs csds_ik1 --split test --out $(DEMO)/eval-csds
 	$(BIN)/ftcollect export --model $(DEMO)/runs/mlp256 --format onnx
 
 test: $(VENV)/.installed

@@ -17,7 +17,7 @@ import torch
 
 from ftcollect.schemas.frames import AXES
 from ftcollect.train.checkpoint import Run
-from ftcollect.train.data import Frames, load, parse_configs, window_ends
+from ftcollect.train.data import DataError, Frames, load, parse_configs, window_ends
 from ftcollect.train.models import LSTMNet
 
 HEADER = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
@@ -72,7 +72,12 @@ def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...
     if any(r.inputs != inputs for r in runs):
         raise ValueError("models with different input sets cannot share one table; evaluate them apart")
     frames = load(release, names, split, inputs)
-    baseline = runs[0].normalization.y_mean
+    # the mean predictor: the mean wrench of the training split of the configs evaluated
+    # (for a fine-tuned model that is not the base model's training mean)
+    try:
+        baseline = load(release, names, "train", inputs).y.astype(np.float64).mean(axis=0)
+    except DataError:
+        baseline = runs[0].normalization.y_mean
     scores = [Score("mean of training split", rmse(np.broadcast_to(baseline, frames.y.shape), frames.y),
                     len(frames))]
     estimates = {}
