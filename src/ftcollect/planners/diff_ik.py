@@ -34,8 +34,8 @@ class DifferentialIK:
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,) m) of the frame at q."""
-        pin.framesForwardKinematics(self._pm, self._data, q)
-        m = self._data.oMf[self._fid]
+        pin.forwardKinematics(self._pm, self._data, q)
+        m = pin.updateFramePlacement(self._pm, self._data, self._fid)
         return m.rotation.copy(), m.translation.copy()
 
     def step(self, q: np.ndarray, rotation: np.ndarray, position: np.ndarray, iterations: int = 1) -> np.ndarray:
@@ -45,12 +45,12 @@ class DifferentialIK:
         goal = pin.SE3(rotation, position)
         q = np.array(q, dtype=float)
         for _ in range(iterations):
-            pin.framesForwardKinematics(pm, data, q)
-            err = pin.log6(data.oMf[fid].actInv(goal)).vector          # in the frame's own axes
+            pin.computeJointJacobians(pm, data, q)                        # the kinematics, once
+            err = pin.log6(pin.updateFramePlacement(pm, data, fid).actInv(goal)).vector   # frame axes
             if float(np.abs(err).max()) > self._max_error:
                 raise IKError(f"the commanded pose is {np.abs(err).max():.4f} m/rad from the last one: "
                               "too far for one control period")
-            jac = pin.computeFrameJacobian(pm, data, q, fid, pin.LOCAL)
+            jac = pin.getFrameJacobian(pm, data, fid, pin.LOCAL)
             jjt = jac @ jac.T
             jjt[np.diag_indices(6)] += self._damping
             q += jac.T @ np.linalg.solve(jjt, err)
