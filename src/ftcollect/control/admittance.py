@@ -141,7 +141,7 @@ class ForceController:
         r_ft = r_tip @ self._r_tip_ft
         w = self._to_tip @ self.source.wrench(state, r_ft)
         # both halves rotated to the task frame at once; minus: what the tool applies
-        return -((w.reshape(2, 3) @ r_ft.T) @ frame).ravel()
+        return -(w.reshape(2, 3) @ (r_ft.T @ frame)).ravel()
 
     def command(self, state: RobotState, nominal: tuple[np.ndarray, np.ndarray],
                 reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +164,7 @@ class ForceController:
                 x[:3] = frame.T @ (inside - p_nom)
                 a.v[:3] = (x[:3] - before) / self.period
                 p = inside
-        r = frame @ pin.exp3(x[3:]) @ frame.T @ r_nom
+        r = r_nom if not x[3:].any() else frame @ pin.exp3(x[3:]) @ frame.T @ r_nom
         q = self.ik.step(self.q_cmd, r, p)
         qd = (q - self.q_cmd) / self.period
         self.q_cmd = q

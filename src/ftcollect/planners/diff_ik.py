@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dposv
 
 from ftcollect.planners.numeric_ik import IKError
 from ftcollect.robots.model import RobotModel
@@ -52,9 +53,14 @@ class DifferentialIK:
                               "too far for one control period")
             jac = pin.getFrameJacobian(pm, data, fid, pin.LOCAL)
             jjt = jac @ jac.T
-            jjt[np.diag_indices(6)] += self._damping
-            q += jac.T @ np.linalg.solve(jjt, err)
-        if np.any(q < self._lo) or np.any(q > self._hi):
+            jjt.flat[::7] += self._damping
+            # J J^T + lambda I is symmetric positive definite: a Cholesky solve, called
+            # straight in LAPACK (numpy's solve costs 4 us of wrapping for a 6 x 6)
+            _, x, info = dposv(jjt, err)
+            if info != 0:
+                raise IKError("the commanded pose is at a singularity of the arm")
+            q += jac.T @ x
+        if ((q < self._lo) | (q > self._hi)).any():
             j = int(np.flatnonzero((q < self._lo) | (q > self._hi))[0])
             raise IKError(f"the commanded pose needs joint{j + 1} at {q[j]:.4f} rad, beyond its limits")
         return q
