@@ -228,3 +228,44 @@ def test_an_lstm_is_also_scored_as_it_runs_online_with_its_state_carried(release
     first = idx < b
     np.testing.assert_allclose(carried[first], np.array(stepped)[idx[first] - a], atol=1e-4)
     assert not np.allclose(carried[first], estimates[label][1][first], atol=1e-4)   # windows reset state
+
+
+def test_a_trained_estimator_drives_the_force_controller_without_the_sensor(mlp_run):
+    """Sensorless admittance: the same controller, its wrench from the exported estimator."""
+    from ftcollect.control.admittance import AdmittanceGains, ForceController
+    from ftcollect.estimators import Estimator, EstimatorWrenchSource
+    from ftcollect.planners import get_class, load_ik_classes
+    from ftcollect.robots.model import RobotModel
+    from ftcollect.sim import GuidingHand, SimRobot
+    from ftcollect.train.export import export
+
+    estimator = Estimator(export(load_run(mlp_run), "onnx"), threads=1)
+    c = get_class(load_ik_classes(None), 1)
+    model = RobotModel.load(c.scene("sphere50"))
+    hand = GuidingHand()
+    gains = AdmittanceGains(damping=(500.0,) * 3 + (5.0,) * 3)
+    with SimRobot(model, start=np.asarray(c.nominal), hand=hand, seed=3) as robot:
+        fc = ForceController(model, EstimatorWrenchSource(estimator), gains, robot.control_period,
+                             selection=(True, True, True, False, False, False), task_rotation=np.eye(3))
+        for _ in range(100):                         # hands off: let the derivative filters settle
+            robot.step()
+            estimator.step(robot.read_state().position, robot.read_state().current)
+        s = robot.read_state()
+        fc.reset(s.position)
+        nominal = fc.ik.pose(s.position)
+        push = np.array([0.0, 12.0, 0.0])
+        hand.set(push)
+        applied = []
+        for _ in range(150):
+            q, qd = fc.command(robot.read_state(), nominal, np.zeros(6))
+            robot.send_setpoint(q, qd)
+            robot.step()
+            applied.append(fc.wrench[:3].copy())
+        moved = fc.ik.pose(robot.read_state().position)[1] - nominal[1]
+    # no F/T in the loop: the estimate of the push (what the tool applies is minus it) points
+    # its way and has its size, within what a small MLP on 3 minutes of fsds gets right ...
+    estimate = -np.mean(applied[50:], axis=0)
+    cos = estimate @ push / (np.linalg.norm(estimate) * np.linalg.norm(push))
+    assert cos > 0.9 and 0.5 < np.linalg.norm(estimate) / np.linalg.norm(push) < 1.5, estimate
+    # ... and the tool gave way along it
+    assert moved[1] > 0.01 and np.hypot(moved[0], moved[2]) < 0.5 * moved[1], moved
