@@ -180,7 +180,7 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     cfg = config
     c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
     plane = Plane.of(c, cfg.plate_margin)
-    model, robot, operator = backend(c.scene(cfg.tool), spec.seed, cfg.control_period)
+    model, robot, operator = backend(c.scene(cfg.tool, holes=False), spec.seed, cfg.control_period)
     operator.hands_off()
     dt = cfg.control_period
     checker = CollisionChecker(model)

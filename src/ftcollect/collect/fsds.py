@@ -59,7 +59,7 @@ def check_run(config: FsdsConfig, out_dir: Path) -> None:
     classes = load_ik_classes(config.classes_file)
     c = get_class(classes, config.ik_class)
     # the region must have reachable poses: one draw of the first episode's sampler says so
-    model = RobotModel.load(c.scene(config.tool))
+    model = RobotModel.load(c.scene(config.tool, holes=False))
     PoseSampler(c, classes, model, seed=episode_specs(config)[0].seed).sample()
     check_output(out_dir, [episode_path(out_dir, config, spec) for spec in episode_specs(config)])
 
@@ -69,7 +69,7 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     begin = time.perf_counter()
     classes = load_ik_classes(config.classes_file)
     c = get_class(classes, config.ik_class)
-    model, robot, operator = backend(c.scene(config.tool), spec.seed, config.control_period)
+    model, robot, operator = backend(c.scene(config.tool, holes=False), spec.seed, config.control_period)
     checker = CollisionChecker(model)
     sampler = PoseSampler(c, classes, model, seed=spec.seed, checker=checker)
     planner = JointPlanner(checker)

@@ -53,7 +53,7 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     begin = time.perf_counter()
     cfg = config
     c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
-    model, robot, operator = backend(c.scene(cfg.tool), spec.seed, cfg.control_period)
+    model, robot, operator = backend(c.scene(cfg.tool, holes=False), spec.seed, cfg.control_period)
     operator.hands_off()
     dt = cfg.control_period
     ik = ArmIK(model)

@@ -47,9 +47,11 @@ class IKClass:
     plate: Plate | None
     holes: tuple[Hole, ...]
 
-    def scene(self, tool: ToolName | None = "sphere50") -> SceneConfig:
-        """The scene of this class: the tool, the table and the class's fixtures."""
-        return SceneConfig(tool=tool, plate=self.plate, holes=self.holes)
+    def scene(self, tool: ToolName | None = "sphere50", *, holes: bool = True) -> SceneConfig:
+        """The scene of this class: the tool, the table and the class's fixtures. Recipes
+        that never go to the holes leave them out (`holes=False`): a hole with its lead-in
+        is ~50 geoms, which the simulator's collision guard would check every few periods."""
+        return SceneConfig(tool=tool, plate=self.plate, holes=self.holes if holes else ())
 
     def contains(self, position: np.ndarray, margin: float = 1e-9) -> bool:
         p = np.asarray(position)
