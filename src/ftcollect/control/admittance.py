@@ -21,6 +21,7 @@ Reference and measured wrench are what the tool applies (pressing on a plate wit
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -65,10 +66,14 @@ class Admittance:
 
     def set_gains(self, gains: AdmittanceGains) -> None:
         self.gains = gains
-        self._m = np.asarray(gains.mass, dtype=float)
-        self._d = np.asarray(gains.damping, dtype=float)
+        m = np.asarray(gains.mass, dtype=float)
+        d = np.asarray(gains.damping, dtype=float)
         self._k = np.asarray(gains.stiffness, dtype=float)
-        self._den = self._m + self.period * self._d
+        self._spring = bool(self._k.any())
+        den = m + self.period * d
+        self._keep, self._gain = m / den, self.period / den      # v' = keep v + gain (e - k x)
+        self._speed = (gains.max_speed, gains.max_angular_speed)
+        self._reach = (gains.max_offset, gains.max_rotation)
 
     def reset(self) -> None:
         self.x[:] = 0.0
@@ -76,22 +81,26 @@ class Admittance:
 
     def update(self, error: np.ndarray) -> np.ndarray:
         """Advance one period under the wrench error (6,); returns the offset x (6,)."""
-        g, dt = self.gains, self.period
-        v = (self._m * self.v + dt * (error - self._k * self.x)) / self._den
-        _limit(v, 0, g.max_speed)
-        _limit(v, 3, g.max_angular_speed)
+        dt = self.period
+        force = error - self._k * self.x if self._spring else error
+        v = self._keep * self.v + self._gain * force
+        _limit(v, self._speed)
         x = self.x + dt * v
-        _limit(x, 0, g.max_offset)
-        _limit(x, 3, g.max_rotation)
+        _limit(x, self._reach)
         self.v = (x - self.x) / dt              # what the limits let through
         self.x = x
         return x
 
 
-def _limit(a: np.ndarray, start: int, bound: float) -> None:
-    n = float(np.sqrt(a[start] ** 2 + a[start + 1] ** 2 + a[start + 2] ** 2))
-    if n > bound:
-        a[start:start + 3] *= bound / n
+def _limit(a: np.ndarray, bounds: tuple[float, float]) -> None:
+    """Scale the linear and the angular half of `a` (6,) in place to norms <= bounds."""
+    x0, x1, x2, r0, r1, r2 = a.tolist()          # six floats: cheaper than numpy reductions
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    if n > bounds[0]:
+        a[:3] *= bounds[0] / n
+    n = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if n > bounds[1]:
+        a[3:] *= bounds[1] / n
 
 
 class ForceController:
