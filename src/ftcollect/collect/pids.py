@@ -224,10 +224,11 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 counts["inserted" if ok else "failed"] += 1
                 log.event(stamp_ns(loop.state.stamp), "success" if ok else "failure", outcome=trial.outcome,
                           depth_mm=trial.depth * 1e3, seconds=trial.k * dt)
-                # retract along the hole's axis, sideways and in rotation still compliant
+                # retract along the hole's axis, sideways and in rotation still compliant, with
+                # the bore's gains (the walls are as rigid on the way out)
                 fc.selection[:] = LATERAL
                 reference[:] = 0.0
-                fc.admittance.set_gains(cfg.align)
+                fc.admittance.set_gains(cfg.insert)
                 log.event(stamp_ns(loop.state.stamp), "retract")
                 s = robot.read_state()
                 r_now, p_now = fc.ik.pose(fc.q_cmd if fc.q_cmd is not None else s.position)
