@@ -10,7 +10,8 @@ import pytest
 from click.testing import CliRunner
 
 from ftcollect.cli import main
-from ftcollect.collect.csds import CsdsConfig, Plane, RecipeError
+from ftcollect.collect.csds import CsdsConfig, Plane
+from ftcollect.collect.episodes import RecipeError
 from ftcollect.control.admittance import Admittance, AdmittanceGains, ForceController
 from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.datasets.mcap_logs import read_log

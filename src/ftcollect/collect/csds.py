@@ -27,13 +27,12 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
-                                       log_metadata, log_path, move_planned)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeError, RunSummary, collect,
+                                       hold_still, log_metadata, log_path, move_planned)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.errors import FtcollectError
 from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, IKError, JointLimits, JointPlanner,
                                 get_class, load_ik_classes)
 from ftcollect.robot import GroundTruth
@@ -42,10 +41,6 @@ from ftcollect.robots.scene import ToolName
 NORMAL = 2                                     # the contact frame's z: into the plate
 PRESS = (False, False, True, False, False, False)
 FREE = (False,) * 6
-
-
-class RecipeError(FtcollectError):
-    """A recipe cannot run as configured."""
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,10 @@ from ftcollect.planners import JointLimits, JointPlanner, PlanningError, time_pa
 Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
 
 
+class RecipeError(FtcollectError):
+    """A recipe cannot run as configured."""
+
+
 @dataclass(frozen=True)
 class EpisodeSpec:
     index: int

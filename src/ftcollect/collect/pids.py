@@ -31,14 +31,13 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.collect.csds import RecipeError
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
-                                       log_metadata, log_path, move_planned)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeError, RunSummary, collect,
+                                       hold_still, log_metadata, log_path, move_planned)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
+from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, IKError, JointLimits, JointPlanner,
                                 get_class, load_ik_classes)
 from ftcollect.robot import GroundTruth
 from ftcollect.robots.scene import ToolName
@@ -86,6 +85,13 @@ class PidsConfig:
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
+def _class_with_holes(config: PidsConfig) -> IKClass:
+    c = get_class(load_ik_classes(config.classes_file), config.ik_class)
+    if not c.holes:
+        raise RecipeError(f"IK class {c.id} has no holes: pids needs one (holes = [...] in the class file)")
+    return c
+
+
 @dataclass
 class _Trial:
     depth: float = -1.0            # m of the pin's end below the rim
@@ -99,9 +105,7 @@ class _Trial:
 def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
     begin = time.perf_counter()
     cfg = config
-    c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
-    if not c.holes:
-        raise RecipeError(f"IK class {c.id} has no holes: pids needs one (holes = [...] in the class file)")
+    c = _class_with_holes(cfg)
     model, robot, operator = backend(c.scene(cfg.tool), spec.seed, cfg.control_period)
     operator.hands_off()
     dt = cfg.control_period
@@ -256,7 +260,5 @@ def _run_one(args: tuple[PidsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResu
 
 def collect_pids(config: PidsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
-    c = get_class(load_ik_classes(config.classes_file), config.ik_class)
-    if not c.holes:
-        raise RecipeError(f"IK class {c.id} has no holes: pids needs one (holes = [...] in the class file)")
+    _class_with_holes(config)
     return collect(_run_one, "pids", config, out_dir, backend, workers=workers, progress=progress)
