@@ -1,7 +1,8 @@
 """The paper's model study on simulated data: RMSE per axis and batch-1 latency.
 
 Collects `--minutes` of fsds per IK class (1, 2, 3; two workers), converts them into one
-release, then trains MLP 256/512/1024, LSTM 128/256 and the CNN on fsds_ik1 and on
+release, then trains MLP 256/512/1024, LSTM 128/256, the CNN and the linear identified-model
+baseline (degree 2) on fsds_ik1 and on
 fsds_ik1+2+3 and evaluates each on the test split of the same configs, beside the mean
 predictor. Latency: the exported ONNX estimator, batch 1, 2 threads, raw inputs -> N.
 
@@ -28,7 +29,8 @@ from ftcollect.train.export import export
 from ftcollect.train.models import ModelConfig
 from ftcollect.train.trainer import TrainConfig, train
 
-MODELS = [("mlp", 256), ("mlp", 512), ("mlp", 1024), ("lstm", 128), ("lstm", 256), ("cnn", 512)]
+# kind and size: hidden width, or for the linear baseline the degree of its features
+MODELS = [("mlp", 256), ("mlp", 512), ("mlp", 1024), ("lstm", 128), ("lstm", 256), ("cnn", 512), ("linear", 2)]
 
 
 def latency_ms(path: Path, calls: int = 2000) -> float:
@@ -67,9 +69,10 @@ def main() -> None:
     for configs in args.configs.split(";"):
         runs, rows = [], []
         for kind, hidden in models:
-            model = ModelConfig.of(kind, hidden)
-            cfg = TrainConfig(model, epochs=args.epochs, batch_size=1024 if kind == "mlp" else 256,
-                              patience=args.patience, seed=0, stride=1 if kind == "mlp" else 10)
+            frame = kind in ("mlp", "linear")
+            model = ModelConfig.of(kind, degree=hidden) if kind == "linear" else ModelConfig.of(kind, hidden)
+            cfg = TrainConfig(model, epochs=args.epochs, batch_size=1024 if frame else 256,
+                              patience=args.patience, seed=0, stride=1 if frame else 10)
             run_dir = out / "runs" / configs.replace(",", "+") / f"{kind}{hidden}"
             t0 = time.perf_counter()
             result = train(release, configs, cfg, run_dir)
@@ -77,7 +80,8 @@ def main() -> None:
             run = load_run(run_dir)
             runs.append(run)
             ms = latency_ms(export(run, "onnx"))
-            rows.append(f"| {model.label} | {wall:.0f} s ({len(result.curve)} epochs) | {ms:.3f} ms |")
+            how = "closed form" if result.sweep else f"{len(result.curve)} epochs"
+            rows.append(f"| {model.label} | {wall:.0f} s ({how}) | {ms:.3f} ms |")
             print(f"{configs}: {model.label} trained in {wall:.0f} s, {ms:.3f} ms per estimate", flush=True)
         scores, _, _ = evaluate(runs, release, configs, "test")
         table = (f"### {configs}\n\n" + markdown(scores) + "\n| model | training | latency (ONNX, 2 threads) |\n"

@@ -145,18 +145,59 @@ def test_finetuning_on_another_class_beats_the_base_model_there(mlp_run, release
     assert (scores[2].rmse[:3] < scores[1].rmse[:3]).all(), [s.rmse for s in scores]
 
 
-@pytest.mark.parametrize("kind", ["mlp", "lstm", "cnn"])
+def test_the_linear_baseline_fits_in_closed_form_and_beats_the_mean(mlp_run, release, tmp_path):
+    out = tmp_path / "linear"
+    result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1",
+                                       "--model", "linear", "--device", "cpu", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "closed-form fit" in result.output
+    linear, mlp = load_run(out), load_run(mlp_run)
+    scores, _, _ = evaluate([linear, mlp], release, "fsds_ik1", "validation")
+    ratio = scores[1].rmse / scores[0].rmse
+    assert (ratio[:3] < 1 / 3).all(), ratio     # forces: 3x better than the mean
+    assert (ratio[3:5] < 0.5).all(), ratio
+    sweep = linear.meta["metrics"]["ridge"]
+    assert len(sweep["chosen"]) == 6 and set(sweep["chosen"]) <= set(sweep["lambda"])
+    # the fit is the ridge solution: refitting with the chosen strength of each axis by
+    # numpy's least squares on the same features gives the same predictions
+    frames = load(release, ("fsds_ik1",), "train")
+    norm = linear.normalization
+    with torch.no_grad():
+        phi = linear.estimator.net.features(torch.from_numpy(((frames.x - norm.x_mean) / norm.x_std)
+                                                              .astype(np.float32))).double().numpy()
+    y = (frames.y - norm.y_mean) / norm.y_std
+    phi_c, y_c = phi - phi.mean(0), y - y.mean(0)
+    weight = linear.estimator.net.linear.weight.detach().double().numpy()
+    for axis in (0, 2, 4):
+        lam = sweep["chosen"][axis]
+        aug = np.vstack([phi_c, np.sqrt(lam) * np.eye(phi.shape[1])])
+        target = np.concatenate([y_c[:, axis], np.zeros(phi.shape[1])])
+        w, *_ = np.linalg.lstsq(aug, target, rcond=None)
+        np.testing.assert_allclose(phi_c @ weight[axis], phi_c @ w, rtol=0, atol=1e-3)  # normalized units
+
+
+def test_finetuning_the_linear_baseline_moves_it_from_the_base_weights(release, tmp_path):
+    base_result = train(release, "fsds_ik1", TrainConfig(ModelConfig.of("linear"), device="cpu"), tmp_path / "base")
+    base = load_run(base_result.run_dir)
+    tuned = load_run(finetune(base, release, "fsds_ik2", TrainConfig(base.config, device="cpu"),
+                              tmp_path / "ft", base_share=0.2).run_dir)
+    scores, _, _ = evaluate([base, tuned], release, "fsds_ik2", "validation")
+    assert (scores[2].rmse[:3] < scores[1].rmse[:3]).all(), [s.rmse for s in scores]
+    assert tuned.meta["finetuned_from"]["run"] == str(base.path)
+
+
+@pytest.mark.parametrize("kind", ["mlp", "lstm", "cnn", "linear"])
 def test_exports_reproduce_the_in_process_model(kind, release, tmp_path):
     from ftcollect.estimators import Estimator
     from ftcollect.train.export import export
 
-    model = ModelConfig.of(kind, 32 if kind != "cnn" else 64, 20 if kind != "mlp" else None)
+    model = ModelConfig.of(kind, 32 if kind != "cnn" else 64, 20 if kind in ("lstm", "cnn") else None)
     train(release, "fsds_ik1", TrainConfig(model, epochs=1, batch_size=512, device="cpu"), tmp_path / kind)
     run = load_run(tmp_path / kind)
     frames = load(release, ("fsds_ik1",), "test")
     x = frames.x[:60]
     with torch.no_grad():
-        if kind == "mlp":
+        if kind in ("mlp", "linear"):
             ref = run.estimator(torch.from_numpy(x)).numpy()
         elif kind == "lstm":   # the whole sequence at once vs the export's carried state, frame by frame
             net, est = run.estimator.net, run.estimator
@@ -201,7 +242,7 @@ def test_sequence_models_train_from_the_cli_on_a_share_of_the_windows(release, t
                                        "--device", "cpu", "--out", str(tmp_path / "lstm")])
     assert result.exit_code == 0, result.output
     meta = json.loads((tmp_path / "lstm" / "checkpoint.json").read_text())
-    assert meta["train"]["stride"] == 10 and meta["model"] == {"kind": "lstm", "hidden": 16, "window": 30}
+    assert meta["train"]["stride"] == 10 and meta["model"] == {"kind": "lstm", "hidden": 16, "window": 30, "degree": 2}
     result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1", "--model", "mlp",
                                        "--window", "5", "--out", str(tmp_path / "bad")])
     assert result.exit_code == 2 and "window must be 1" in result.output

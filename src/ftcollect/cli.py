@@ -416,32 +416,37 @@ def _with(options):
 
 def _report(result) -> None:
     best = result.curve[result.best_epoch - 1]
-    click.echo(f"best epoch {result.best_epoch}: validation MSE {best.val_loss:.4f} (normalized), "
+    how = "closed-form fit" if result.sweep else f"best epoch {result.best_epoch}"
+    click.echo(f"{how}: validation MSE {best.val_loss:.4f} (normalized), "
                f"{result.frames_per_second:,.0f} training frames/s")
     click.echo(f"wrote {result.run_dir}/checkpoint.json, model.pt, curve.png")
 
 
 @main.command("train")
 @_with(_train_options)
-@click.option("--model", "kind", type=click.Choice(["mlp", "lstm", "cnn"]), default="mlp", show_default=True)
+@click.option("--model", "kind", type=click.Choice(["mlp", "lstm", "cnn", "linear"]), default="mlp",
+              show_default=True, help="A network of the paper, or linear: the identified-model baseline "
+                                      "(ridge regression on physics-shaped features, fitted in closed form).")
 @click.option("--hidden", type=click.IntRange(min=1), default=None,
               help="Hidden width (MLP 256/512/1024, LSTM 128/256; CNN FC 512).")
+@click.option("--degree", type=click.IntRange(1, 3), default=2, show_default=True,
+              help="Linear model: highest power of q in its features.")
 @click.option("--window", type=click.IntRange(min=1), default=None, help="Frames per sample (LSTM/CNN: 100).")
 @click.option("--inputs", default="paper", show_default=True, help="Input set: paper, no-acceleration, current-only.")
 @click.option("--stride", type=click.IntRange(min=1), default=None,
               help="Draw 1/stride of the windows per epoch (default: 1 for the MLP, 10 for LSTM/CNN).")
-def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, kind, hidden, window,
-              inputs, stride) -> None:
+def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, kind, hidden, degree,
+              window, inputs, stride) -> None:
     """Train an estimator on a release's training split, early-stopped on validation."""
     _torch()
     from ftcollect.train.models import ModelConfig
     from ftcollect.train.trainer import TrainConfig, train
 
     try:
-        model = ModelConfig.of(kind, hidden, window)
+        model = ModelConfig.of(kind, hidden, window, degree)
     except ValueError as exc:
         raise click.BadParameter(str(exc)) from exc
-    stride = stride or (1 if kind == "mlp" else 10)
+    stride = stride or (1 if kind in ("mlp", "linear") else 10)
     config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device, stride)
     click.echo(f"training {model.label} on {release} [{configs}]", err=True)
     _report(train(release, configs, config, out, _epoch_printer(epochs)))

@@ -60,7 +60,7 @@ def load_run(path: str | Path) -> Run:
     config = ModelConfig(**meta["model"])
     inputs = tuple(meta["inputs"])
     norm = Normalization.from_dict(meta["normalization"])
-    net = build(config, len(inputs), len(meta["target"]))
+    net = build(config, len(inputs), len(meta["target"]), inputs)
     estimator = Estimator(net, norm.x_mean, norm.x_std, norm.y_mean, norm.y_std)
     try:
         estimator.load_state_dict(torch.load(root / "model.pt", map_location="cpu", weights_only=True))

@@ -10,17 +10,28 @@ come out, which is what export writes.
 - CNN: a (window x inputs) image -> 2 conv layers of 3 and 6 channels, 5x5 kernels -> 2 FC
   of 512.
 ReLU activations throughout.
+
+And the identified-model baseline the networks are measured against:
+
+- linear: a linear-in-parameters model, F = W phi(x) + b, over physics-shaped features phi
+  of one frame. The joint torques are linear in the currents, and what maps them to a
+  tool wrench (the Jacobian) and what the gravity and friction add are smooth functions of
+  q: phi holds the inputs, the velocity signs s = tanh(q̇ / 0.01 rad/s) (Coulomb friction),
+  and products of the currents and of s with monomials of q up to `degree - 1`, plus the
+  monomials of q up to `degree` (gravity). W is fitted in closed form (ridge, trainer.py).
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass
 
 import torch
 from torch import nn
 
-KINDS = ("mlp", "lstm", "cnn")
-DEFAULT_HIDDEN = {"mlp": 1024, "lstm": 128, "cnn": 512}
+KINDS = ("mlp", "lstm", "cnn", "linear")
+DEFAULT_HIDDEN = {"mlp": 1024, "lstm": 128, "cnn": 512, "linear": 1}
+SIGN_VELOCITY = 0.01     # rad/s: the width of the velocity sign feature of the linear model
 
 
 @dataclass(frozen=True)
@@ -28,26 +39,34 @@ class ModelConfig:
     kind: str = "mlp"
     hidden: int = 1024
     window: int = 1             # frames per sample: 1 for the MLP, 100 for LSTM/CNN training
+    degree: int = 2             # linear model: highest power of q in its features
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise ValueError(f"model {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.hidden < 1 or self.window < 1:
             raise ValueError("hidden and window must be positive")
-        if self.kind == "mlp" and self.window != 1:
-            raise ValueError("the MLP reads one frame: window must be 1")
+        if self.kind in ("mlp", "linear") and self.window != 1:
+            raise ValueError(f"the {self.kind} model reads one frame: window must be 1")
+        if not 1 <= self.degree <= 3:
+            raise ValueError("degree must be 1, 2 or 3")
         if self.kind == "cnn" and self.window < 9:
             raise ValueError("the CNN needs a window of at least 9 frames (two 5x5 convolutions)")
 
     @classmethod
-    def of(cls, kind: str, hidden: int | None = None, window: int | None = None) -> ModelConfig:
-        return cls(kind, hidden or DEFAULT_HIDDEN[kind], window or (1 if kind == "mlp" else 100))
+    def of(cls, kind: str, hidden: int | None = None, window: int | None = None, degree: int = 2) -> ModelConfig:
+        if kind not in KINDS:
+            raise ValueError(f"model {kind!r} is not one of {', '.join(KINDS)}")
+        return cls(kind, hidden or DEFAULT_HIDDEN[kind], window or (1 if kind in ("mlp", "linear") else 100),
+                   degree)
 
     def as_dict(self) -> dict:
         return asdict(self)
 
     @property
     def label(self) -> str:
+        if self.kind == "linear":
+            return f"linear (degree {self.degree})"
         return f"{self.kind.upper()} {self.hidden}" if self.kind != "cnn" else "CNN"
 
 
@@ -93,7 +112,68 @@ class CNN(nn.Module):
         return self.fc(self.conv(x.unsqueeze(1)))
 
 
-def build(config: ModelConfig, n_in: int, n_out: int = 6) -> nn.Module:
+class PolyFeatures(nn.Module):
+    """phi(z) of the linear model from normalized inputs z, the columns found by name.
+
+    Every feature is a product of one to three columns of e = [z, s], s the velocity signs;
+    the index lists are fixed at construction, so the module traces and exports as a few
+    gathers and products. `v_std`, `v_mean` (the q̇ normalization, to take the sign of the raw
+    velocity) are buffers, set by the trainer and kept in the state dict.
+    """
+
+    v_std: torch.Tensor
+    v_mean: torch.Tensor
+
+    def __init__(self, inputs: tuple[str, ...], degree: int) -> None:
+        super().__init__()
+        from ftcollect.schemas.frames import CURRENT, Q, QD
+
+        col = {name: k for k, name in enumerate(inputs)}
+        n = len(inputs)
+        current = [col[c] for c in CURRENT if c in col]
+        q = [col[c] for c in Q if c in col]
+        qd = [col[c] for c in QD if c in col]
+        sign = list(range(n, n + len(qd)))
+        self.register_buffer("v_index", torch.tensor(qd, dtype=torch.long))
+        self.register_buffer("v_std", torch.ones(len(qd)))
+        self.register_buffer("v_mean", torch.zeros(len(qd)))
+        q_up = {d: list(itertools.combinations_with_replacement(q, d)) for d in range(1, degree + 1)}
+        basis = [m for d in range(1, degree) for m in q_up[d]]            # monomials of q, < degree
+        terms = [(k,) for k in range(n)] + [(k,) for k in sign]
+        terms += [(a, *m) for a in current + sign for m in basis]
+        terms += [(a, b) for a in sign for b in current]
+        terms += [m for d in range(2, degree + 1) for m in q_up[d]]
+        self.n_features = len(terms)
+        self.arities = tuple(a for a in (1, 2, 3) if any(len(t) == a for t in terms))
+        for arity in self.arities:
+            idx = [t for t in terms if len(t) == arity]
+            self.register_buffer(f"index{arity}", torch.tensor(idx, dtype=torch.long))
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:      # (B, n_in) -> (B, n_features)
+        s = torch.tanh((z[:, self.v_index] * self.v_std + self.v_mean) / SIGN_VELOCITY)
+        e = torch.cat([z, s], dim=1)
+        return torch.cat([e[:, getattr(self, f"index{a}")].prod(-1) for a in self.arities], dim=1)
+
+
+class LinearModel(nn.Module):
+    """W phi(z) + b: the identified-model baseline (weights from trainer.fit_ridge)."""
+
+    def __init__(self, inputs: tuple[str, ...], n_out: int, degree: int) -> None:
+        super().__init__()
+        self.features = PolyFeatures(inputs, degree)
+        self.linear = nn.Linear(self.features.n_features, n_out)
+        nn.init.zeros_(self.linear.weight)      # the ridge prior of a new model: no weight
+        nn.init.zeros_(self.linear.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:     # (B, n_in) -> (B, n_out)
+        return self.linear(self.features(x))
+
+
+def build(config: ModelConfig, n_in: int, n_out: int = 6, inputs: tuple[str, ...] | None = None) -> nn.Module:
+    if config.kind == "linear":
+        if inputs is None or len(inputs) != n_in:
+            raise ValueError("the linear model needs the names of its inputs")
+        return LinearModel(inputs, n_out, config.degree)
     if config.kind == "mlp":
         return MLP(n_in, n_out, config.hidden)
     if config.kind == "lstm":

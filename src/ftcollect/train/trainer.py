@@ -25,7 +25,8 @@ from ftcollect.datasets.registry import read_manifest
 from ftcollect.errors import FtcollectError
 from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, load, parse_configs,
                                   release_ref, window_ends)
-from ftcollect.train.models import Estimator, ModelConfig, build
+from ftcollect.schemas.frames import QD
+from ftcollect.train.models import Estimator, LinearModel, ModelConfig, build
 
 if TYPE_CHECKING:
     from ftcollect.train.checkpoint import Run
@@ -72,6 +73,7 @@ class RunResult:
     best_val_loss: float
     curve: list[Epoch] = field(default_factory=list)
     frames_per_second: float = 0.0
+    sweep: dict | None = None       # the linear model's ridge sweep
 
 
 def pick_device(name: str) -> torch.device:
@@ -153,6 +155,73 @@ def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig,
     return best_state, curve, seen / busy if busy else 0.0
 
 
+RIDGE_DECADES = tuple(range(-9, 3))      # ridge strengths tried: 10^k times the mean feature variance
+
+
+def fit_ridge(net: LinearModel, train: Tensors, val: Tensors, chunk: int = 65536
+              ) -> tuple[dict, list[Epoch], float, dict]:
+    """The linear model's weights in closed form: ridge regression on the normalized wrench.
+
+    Minimizes |phi W + b - y|^2 + lam |W - W0|^2 per output axis, W0 the weights the model
+    holds when called (zero for a new model, the base model's when fine-tuning: the new data
+    then moves the base model only as far as the validation split says it should). lam is
+    chosen per axis on the validation split from a sweep over RIDGE_DECADES; b is not
+    penalized. Float64 sums over chunks, one eigendecomposition for the whole sweep.
+    Returns (state_dict, curve of one row, training frames/s, the sweep).
+    """
+    t0 = time.perf_counter()
+    w0 = net.linear.weight.detach().double().cpu().T            # (m, 6)
+    m = net.features.n_features
+
+    def features(data: Tensors):
+        with torch.no_grad():
+            for start in range(0, len(data.x), chunk):
+                yield (net.features(data.x[start:start + chunk]).double().cpu(),
+                       data.y[start:start + chunk].double().cpu())
+
+    n, f_sum, y_sum = 0, torch.zeros(m, dtype=torch.float64), torch.zeros(6, dtype=torch.float64)
+    ff, fy = torch.zeros(m, m, dtype=torch.float64), torch.zeros(m, 6, dtype=torch.float64)
+    for f, y in features(train):
+        n += len(f)
+        f_sum += f.sum(0)
+        y_sum += y.sum(0)
+        ff += f.T @ f
+        fy += f.T @ y
+    f_mean, y_mean = f_sum / n, y_sum / n
+    a = ff - n * torch.outer(f_mean, f_mean)                  # centred normal equations
+    b = fy - n * torch.outer(f_mean, y_mean)
+    evals, evecs = torch.linalg.eigh(a)
+    evals = evals.clamp(min=0.0)
+    scale = float(a.diagonal().mean())
+    lams = [scale * 10.0 ** k for k in RIDGE_DECADES]
+    weights = []
+    for lam in lams:                                           # (A + lam I) W = B + lam W0
+        rhs = evecs.T @ (b + lam * w0)
+        weights.append(evecs @ (rhs / (evals + lam)[:, None]))
+    stacked = torch.cat(weights, dim=1)                        # (m, 6 * n_lams)
+    bias = y_mean.repeat(len(lams)) - f_mean @ stacked
+    val_se, val_n = torch.zeros(6 * len(lams), dtype=torch.float64), 0
+    for f, y in features(val):
+        val_se += ((f @ stacked + bias - y.repeat(1, len(lams))) ** 2).sum(0)
+        val_n += len(f)
+    val_mse = (val_se / max(val_n, 1)).reshape(len(lams), 6)
+    pick = val_mse.argmin(0)                                   # per axis
+    w = torch.stack([weights[int(k)][:, j] for j, k in enumerate(pick)], dim=1)
+    b0 = y_mean - f_mean @ w
+    train_se = torch.zeros(6, dtype=torch.float64)
+    for f, y in features(train):
+        train_se += ((f @ w + b0 - y) ** 2).sum(0)
+    state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+    state["linear.weight"] = w.T.float().to(net.linear.weight.device)
+    state["linear.bias"] = b0.float().to(net.linear.bias.device)
+    seconds = time.perf_counter() - t0
+    chosen = val_mse[pick, torch.arange(6)]
+    row = Epoch(1, float(train_se.sum() / (6 * n)), float(chosen.mean()), seconds)
+    sweep = {"lambda": lams, "val_mse": val_mse.tolist(), "chosen": [lams[int(k)] for k in pick],
+             "features": m}
+    return state, [row], n / seconds, sweep
+
+
 def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
           progress: Callable[[Epoch, bool], None] | None = None,
           init: dict | None = None, extra: Frames | None = None) -> RunResult:
@@ -171,10 +240,17 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
     window = config.model.window
     train_t = Tensors(train_frames, norm, window, device)
     val_t = Tensors(val_frames, norm, window, device)
-    net = build(config.model, len(inputs), len(TARGET)).to(device)
+    net = build(config.model, len(inputs), len(TARGET), inputs).to(device)
     if init:
         net.load_state_dict(init["state"])
-    best_state, curve, fps = fit(net, train_t, val_t, config, progress)
+    sweep = None
+    if isinstance(net, LinearModel):
+        velocity = [inputs.index(c) for c in QD if c in inputs]
+        net.features.v_std.copy_(torch.as_tensor(norm.x_std[velocity]))
+        net.features.v_mean.copy_(torch.as_tensor(norm.x_mean[velocity]))
+        best_state, curve, fps, sweep = fit_ridge(net, train_t, val_t)
+    else:
+        best_state, curve, fps = fit(net, train_t, val_t, config, progress)
     net.load_state_dict(best_state)
     best = min(curve, key=lambda e: e.val_loss)
     run = Path(out)
@@ -192,7 +268,8 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
         "frames": {"train": len(train_frames), "validation": len(val_frames)},
         "seed": config.seed,
         "best_epoch": best.epoch,
-        "metrics": {"val_mse_normalized": best.val_loss, "train_frames_per_second": fps},
+        "metrics": {"val_mse_normalized": best.val_loss, "train_frames_per_second": fps,
+                    **({"ridge": sweep} if sweep else {})},
         "curve": [asdict(e) for e in curve],
         "signals": signal_settings(release, names),
         "torch": torch.__version__,
@@ -200,8 +277,11 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
     if init:
         meta["finetuned_from"] = init.get("source")
     (run / "checkpoint.json").write_text(json.dumps(meta, indent=2) + "\n")
-    plot_curve(curve, run / "curve.png", config.model.label)
-    return RunResult(run, best.epoch, best.val_loss, curve, fps)
+    if sweep:
+        plot_ridge(sweep, run / "curve.png", config.model.label)
+    else:
+        plot_curve(curve, run / "curve.png", config.model.label)
+    return RunResult(run, best.epoch, best.val_loss, curve, fps, sweep)
 
 
 def signal_settings(release: str | Path, configs: tuple[str, ...]) -> dict:
@@ -231,6 +311,27 @@ def plot_curve(curve: list[Epoch], path: Path, title: str) -> None:
     ax.set_ylabel("MSE (normalized)")
     ax.set_title(title)
     ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_ridge(sweep: dict, path: Path, title: str) -> None:
+    """The linear model's 'training curve': validation MSE per axis over the ridge strengths."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    val = np.asarray(sweep["val_mse"])
+    for j, name in enumerate(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")):
+        line, = ax.loglog(sweep["lambda"], val[:, j], label=name)
+        k = sweep["lambda"].index(sweep["chosen"][j])
+        ax.plot(sweep["lambda"][k], val[k, j], "o", color=line.get_color())
+    ax.set_xlabel("ridge strength")
+    ax.set_ylabel("validation MSE (normalized)")
+    ax.set_title(f"{title}: ridge sweep, chosen per axis")
+    ax.legend(ncol=3, fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
