@@ -430,7 +430,7 @@ def _report(result) -> None:
 @click.option("--hidden", type=click.IntRange(min=1), default=None,
               help="Hidden width (MLP 256/512/1024, LSTM 128/256; CNN FC 512).")
 @click.option("--degree", type=click.IntRange(1, 3), default=2, show_default=True,
-              help="Linear model: highest power of q in its features.")
+              help="Linear model: most factors of sin/cos of the joint angles in one feature.")
 @click.option("--window", type=click.IntRange(min=1), default=None, help="Frames per sample (LSTM/CNN: 100).")
 @click.option("--inputs", default="paper", show_default=True, help="Input set: paper, no-acceleration, current-only.")
 @click.option("--stride", type=click.IntRange(min=1), default=None,

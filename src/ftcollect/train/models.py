@@ -17,8 +17,10 @@ And the identified-model baseline the networks are measured against:
   of one frame. The joint torques are linear in the currents, and what maps them to a
   tool wrench (the Jacobian) and what the gravity and friction add are smooth functions of
   q: phi holds the inputs, the velocity signs s = tanh(q̇ / 0.01 rad/s) (Coulomb friction),
-  and products of the currents and of s with monomials of q up to `degree - 1`, plus the
-  monomials of q up to `degree` (gravity). W is fitted in closed form (ridge, trainer.py).
+  a trigonometric basis t of q (sin, cos of each joint and of q2 + q3), the products of the
+  currents and of s with products of up to `degree - 1` elements of t, s times the currents
+  (load-dependent friction), and products of up to `degree` elements of t (gravity). W is
+  fitted in closed form (ridge, trainer.py).
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ class ModelConfig:
     kind: str = "mlp"
     hidden: int = 1024
     window: int = 1             # frames per sample: 1 for the MLP, 100 for LSTM/CNN training
-    degree: int = 2             # linear model: highest power of q in its features
+    degree: int = 2             # linear model: most factors of its trigonometric basis in one feature
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -112,17 +114,19 @@ class CNN(nn.Module):
         return self.fc(self.conv(x.unsqueeze(1)))
 
 
-class PolyFeatures(nn.Module):
+class DriveFeatures(nn.Module):
     """phi(z) of the linear model from normalized inputs z, the columns found by name.
 
-    Every feature is a product of one to three columns of e = [z, s], s the velocity signs;
-    the index lists are fixed at construction, so the module traces and exports as a few
-    gathers and products. `v_std`, `v_mean` (the q̇ normalization, to take the sign of the raw
-    velocity) are buffers, set by the trainer and kept in the state dict.
+    Every feature is a product of one to three columns of e = [z, s, t]: s the velocity
+    signs, t the trigonometric basis of the arm's geometry, sin and cos of every joint angle
+    and of q2 + q3 (joints 2 and 3 are parallel on an ortho-parallel arm, so the forearm's
+    gravity and lever arms go with their sum). The index lists are fixed at construction, so
+    the module traces and exports as a few gathers and products. `x_mean`, `x_std` (the
+    input normalization, to recover raw q and q̇) are buffers, set by the trainer.
     """
 
-    v_std: torch.Tensor
-    v_mean: torch.Tensor
+    x_mean: torch.Tensor
+    x_std: torch.Tensor
 
     def __init__(self, inputs: tuple[str, ...], degree: int) -> None:
         super().__init__()
@@ -133,25 +137,38 @@ class PolyFeatures(nn.Module):
         current = [col[c] for c in CURRENT if c in col]
         q = [col[c] for c in Q if c in col]
         qd = [col[c] for c in QD if c in col]
-        sign = list(range(n, n + len(qd)))
+        self.register_buffer("x_mean", torch.zeros(n))
+        self.register_buffer("x_std", torch.ones(n))
         self.register_buffer("v_index", torch.tensor(qd, dtype=torch.long))
-        self.register_buffer("v_std", torch.ones(len(qd)))
-        self.register_buffer("v_mean", torch.zeros(len(qd)))
-        q_up = {d: list(itertools.combinations_with_replacement(q, d)) for d in range(1, degree + 1)}
-        basis = [m for d in range(1, degree) for m in q_up[d]]            # monomials of q, < degree
-        terms = [(k,) for k in range(n)] + [(k,) for k in sign]
-        terms += [(a, *m) for a in current + sign for m in basis]
-        terms += [(a, b) for a in sign for b in current]
-        terms += [m for d in range(2, degree + 1) for m in q_up[d]]
+        self.register_buffer("q_index", torch.tensor(q, dtype=torch.long))
+        self.forearm = ("q2" in col and "q3" in col)
+        if self.forearm:
+            self.register_buffer("forearm_index", torch.tensor([col["q2"], col["q3"]], dtype=torch.long))
+        sign = list(range(n, n + len(qd)))
+        trig = list(range(n + len(qd), n + len(qd) + 2 * len(q) + 2 * self.forearm))
+        t_up = {d: list(itertools.combinations_with_replacement(trig, d)) for d in range(1, degree + 1)}
+        lever = [m for d in range(1, degree) for m in t_up[d]]          # products of < degree
+        terms = [(k,) for k in range(n)] + [(k,) for k in sign] + [(k,) for k in trig]
+        terms += [(a, *m) for a in current + sign for m in lever]       # joint torques x geometry
+        terms += [(a, b) for a in sign for b in current]                # load-dependent friction
+        terms += [m for d in range(2, degree + 1) for m in t_up[d]]     # gravity
         self.n_features = len(terms)
         self.arities = tuple(a for a in (1, 2, 3) if any(len(t) == a for t in terms))
         for arity in self.arities:
             idx = [t for t in terms if len(t) == arity]
             self.register_buffer(f"index{arity}", torch.tensor(idx, dtype=torch.long))
 
+    def set_normalization(self, x_mean, x_std) -> None:
+        self.x_mean.copy_(torch.as_tensor(x_mean, dtype=torch.float32))
+        self.x_std.copy_(torch.as_tensor(x_std, dtype=torch.float32))
+
     def forward(self, z: torch.Tensor) -> torch.Tensor:      # (B, n_in) -> (B, n_features)
-        s = torch.tanh((z[:, self.v_index] * self.v_std + self.v_mean) / SIGN_VELOCITY)
-        e = torch.cat([z, s], dim=1)
+        raw = z * self.x_std + self.x_mean
+        angles = raw[:, self.q_index]
+        if self.forearm:
+            angles = torch.cat([angles, raw[:, self.forearm_index].sum(1, keepdim=True)], dim=1)
+        e = torch.cat([z, torch.tanh(raw[:, self.v_index] / SIGN_VELOCITY), torch.sin(angles), torch.cos(angles)],
+                      dim=1)
         return torch.cat([e[:, getattr(self, f"index{a}")].prod(-1) for a in self.arities], dim=1)
 
 
@@ -160,7 +177,7 @@ class LinearModel(nn.Module):
 
     def __init__(self, inputs: tuple[str, ...], n_out: int, degree: int) -> None:
         super().__init__()
-        self.features = PolyFeatures(inputs, degree)
+        self.features = DriveFeatures(inputs, degree)
         self.linear = nn.Linear(self.features.n_features, n_out)
         nn.init.zeros_(self.linear.weight)      # the ridge prior of a new model: no weight
         nn.init.zeros_(self.linear.bias)

@@ -25,7 +25,6 @@ from ftcollect.datasets.registry import read_manifest
 from ftcollect.errors import FtcollectError
 from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, load, parse_configs,
                                   release_ref, window_ends)
-from ftcollect.schemas.frames import QD
 from ftcollect.train.models import Estimator, LinearModel, ModelConfig, build
 
 if TYPE_CHECKING:
@@ -245,9 +244,7 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
         net.load_state_dict(init["state"])
     sweep = None
     if isinstance(net, LinearModel):
-        velocity = [inputs.index(c) for c in QD if c in inputs]
-        net.features.v_std.copy_(torch.as_tensor(norm.x_std[velocity]))
-        net.features.v_mean.copy_(torch.as_tensor(norm.x_mean[velocity]))
+        net.features.set_normalization(norm.x_mean, norm.x_std)
         best_state, curve, fps, sweep = fit_ridge(net, train_t, val_t)
     else:
         best_state, curve, fps = fit(net, train_t, val_t, config, progress)
