@@ -1,4 +1,5 @@
-"""Release -> train an MLP -> evaluate against the mean predictor -> export -> run online.
+"""Release -> train an MLP (and the linear baseline) -> evaluate against the mean predictor
+-> export -> run online.
 
     python examples/train_and_evaluate.py RELEASE [--configs fsds_ik1] [--out runs/mlp1024]
 
@@ -29,7 +30,9 @@ def main() -> None:
     result = train(args.release, args.configs, config, args.out,
                    progress=lambda e, best: print(f"epoch {e.epoch}: val {e.val_loss:.4f}{' *' if best else ''}"))
     run = load_run(result.run_dir)
-    scores, _, _ = evaluate([run], args.release, args.configs, "test")
+    # the identified-model baseline beside it: ridge regression, fitted in closed form
+    baseline = train(args.release, args.configs, TrainConfig(ModelConfig.of("linear")), f"{args.out}-linear")
+    scores, _, _ = evaluate([run, load_run(baseline.run_dir)], args.release, args.configs, "test")
     print(markdown(scores))
 
     estimator = Estimator(export(run, "onnx"), threads=2)
