@@ -127,6 +127,9 @@ class DriveFeatures(nn.Module):
 
     x_mean: torch.Tensor
     x_std: torch.Tensor
+    v_index: torch.Tensor
+    q_index: torch.Tensor
+    forearm_index: torch.Tensor
 
     def __init__(self, inputs: tuple[str, ...], degree: int) -> None:
         super().__init__()
@@ -148,7 +151,7 @@ class DriveFeatures(nn.Module):
         trig = list(range(n + len(qd), n + len(qd) + 2 * len(q) + 2 * self.forearm))
         t_up = {d: list(itertools.combinations_with_replacement(trig, d)) for d in range(1, degree + 1)}
         lever = [m for d in range(1, degree) for m in t_up[d]]          # products of < degree
-        terms = [(k,) for k in range(n)] + [(k,) for k in sign] + [(k,) for k in trig]
+        terms: list[tuple[int, ...]] = [(k,) for k in [*range(n), *sign, *trig]]
         terms += [(a, *m) for a in current + sign for m in lever]       # joint torques x geometry
         terms += [(a, b) for a in sign for b in current]                # load-dependent friction
         terms += [m for d in range(2, degree + 1) for m in t_up[d]]     # gravity
