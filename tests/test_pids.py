@@ -47,5 +47,8 @@ def test_a_pin_that_cannot_go_in_is_a_logged_jam_and_the_recipe_goes_on(tmp_path
     assert result.exit_code == 0, result.output
     outcomes = _outcomes(next((tmp_path / "logs").glob("*.mcap")))
     assert len(outcomes) >= 2, outcomes                            # it moved on to the next hole
-    assert all(o["outcome"] == "jammed" and o["depth_mm"] < 3.0 for o in outcomes), outcomes
+    # each ends as a logged failure at the bore's mouth: a stall (jammed) or, where the pin
+    # rocking on the rigid seat spikes the force, the trial's force ceiling; never a hang
+    assert all(o["outcome"] in ("jammed", "force_ceiling") and o["depth_mm"] < 3.0 for o in outcomes), outcomes
+    assert any(o["outcome"] == "jammed" for o in outcomes), outcomes
     assert all(o["seconds"] < 15.0 for o in outcomes)              # the 10 s stall rule, not the timeout

@@ -12,7 +12,8 @@ after trial:
 4. insert: a second, lower set of gains (stiffer laterally, where the bore is rigid) until
    the pin is `success_depth` deep (success), or it stops making progress for `stall_s`
    (a jam), runs out of time or presses beyond the trial's force ceiling (a failure, logged);
-5. retract along the hole's axis, laterally compliant, and on to the next hole.
+5. retract: let go under a zero reference, then lift along the hole's axis with the speed
+   ramped up, laterally compliant, waiting while the pin resists; and on to the next hole.
 
 Torques are measured about a compliance centre 5 mm beyond the pin's end, inside the hole.
 The wrench comes from the tared F/T sensor (a WrenchSource; an estimator for sensorless
@@ -55,6 +56,9 @@ INSERT = _gains(12000.0, 2000.0, 2.0)       # in the bore: the walls are rigid, 
 CONTROLLED = (True, True, True, True, True, False)    # the twist about the pin: position
 PRE_HEIGHT = 0.02                                      # m: planned to here above the start
 LATERAL = (True, True, False, True, True, False)
+RELEASE_S = 0.3          # s of letting go before the pin is pulled out
+RAMP_S = 0.5             # s to reach the retract speed
+PULL_LIMIT = 20.0        # N along the pin: above it the lift waits
 
 
 @dataclass(frozen=True)
@@ -154,6 +158,32 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             loop.run((fc.command(robot.read_state(), (rot, p + [0.0, 0.0, PRE_HEIGHT * (1 - k / steps)]), reference)
                       for k in range(1, steps + 1)), limit=spec.frames)
 
+        def retract(rot: np.ndarray, p: np.ndarray, depth: float) -> None:
+            """Out of the hole along its axis: first let go (the push and any wedge relaxed
+            under a zero reference on every controlled axis), then lift with the speed ramped
+            up, sideways and in rotation compliant with the bore's gains, the lift held while
+            the pin resists being pulled."""
+            log.event(stamp_ns(loop.state.stamp), "retract")
+            fc.selection[:] = CONTROLLED
+            reference[:] = 0.0
+            fc.admittance.set_gains(cfg.insert)
+            loop.run((fc.command(robot.read_state(), (rot, p), reference) for _ in range(release)), limit=spec.frames)
+            fc.selection[:] = LATERAL
+            q_now = fc.q_cmd if fc.q_cmd is not None else robot.read_state().position
+            r_now, p_now = fc.ik.pose(q_now)
+            fc.reset(q_now)
+            lift = depth + cfg.start_height + PRE_HEIGHT
+
+            def lifting() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                height, k = 0.0, 0
+                while height < lift:
+                    s = robot.read_state()
+                    if abs(float(fc.wrench[2])) < PULL_LIMIT:        # held in the bore: wait
+                        k += 1
+                        height = min(lift, height + cfg.retract_speed * dt * min(1.0, k / ramp))
+                    yield fc.command(s, (r_now, p_now + [0.0, 0.0, height]), reference)
+            loop.run(lifting(), limit=spec.frames)
+
         def move_to(q_goal: np.ndarray, record: bool) -> bool:
             nonlocal segments, failures
             ok = move_planned(loop, planner, q_goal, limits, dt, int(rng.integers(2 ** 31)), record=record,
@@ -171,6 +201,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             fc = ForceController(model, source, cfg.descend, dt, selection=CONTROLLED,
                                  compliance_centre=cfg.compliance_centre)
             trial_frames = int(round(cfg.trial_timeout_s / dt))
+            release, ramp = int(round(RELEASE_S / dt)), int(round(RAMP_S / dt))
             stall = int(round(cfg.stall_s / dt))
             while loop.frames < spec.frames and loop.stop is None:
                 hole = holes[counts["trials"] % len(holes)]
@@ -228,23 +259,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 counts["inserted" if ok else "failed"] += 1
                 log.event(stamp_ns(loop.state.stamp), "success" if ok else "failure", outcome=trial.outcome,
                           depth_mm=trial.depth * 1e3, seconds=trial.k * dt)
-                # retract along the hole's axis, sideways and in rotation still compliant, with
-                # the bore's gains (the walls are as rigid on the way out)
-                fc.selection[:] = LATERAL
-                reference[:] = 0.0
-                fc.admittance.set_gains(cfg.insert)
-                log.event(stamp_ns(loop.state.stamp), "retract")
-                s = robot.read_state()
-                r_now, p_now = fc.ik.pose(fc.q_cmd if fc.q_cmd is not None else s.position)
-                fc.reset(fc.q_cmd if fc.q_cmd is not None else s.position)
-                lift = max(trial.depth, 0.0) + cfg.start_height + PRE_HEIGHT
-                steps = int(np.ceil(lift / cfg.retract_speed / dt))
-
-                def retract() -> Iterator[tuple[np.ndarray, np.ndarray]]:
-                    for k in range(1, steps + 1):
-                        s = robot.read_state()
-                        yield fc.command(s, (r_now, p_now + [0.0, 0.0, lift * k / steps]), reference)
-                loop.run(retract(), limit=spec.frames)
+                retract(rot, p_start, max(trial.depth, 0.0))
         except (IKError, RecipeError) as exc:
             stop = str(exc)
         finally:
