@@ -49,16 +49,14 @@ class _Views:
         self.xfrc = d.xfrc_applied[tool]
         self.tool_com = d.xipos[tool]
         self.tool_cfrc = d.cfrc_int[tool]
+        self.tool_cfrc_ext = d.cfrc_ext[tool]
         self.root_com = d.subtree_com[root]
         self.tip = d.site_xpos[tip_site] if tip_site is not None else d.xpos[tool]
         self.ft_pos = d.site_xpos[ft_site] if ft_site is not None else None
         self.ft_mat = d.site_xmat[ft_site] if ft_site is not None else None
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty(3)
-    mujoco.mju_cross(out, a, b)
-    return out
+        # the frame the ground truth is given in: the sensor's, or the tool body's without one
+        self.sensor_origin = self.ft_pos if ft_site is not None else d.xpos[tool]
+        self.sensor_mat = self.ft_mat if ft_site is not None else d.xmat[tool]
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,7 +135,8 @@ class SimRobot:
         self._hand_force: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._ft_buf = np.zeros(6)
         self._cross_buf = np.zeros(3)
-        self._spatial_buf = np.zeros(6)
+        self._ext_buf = np.zeros(6)
+        self._rne_fresh = False
         self._force_first = np.array([3, 4, 5, 0, 1, 2])
         self.contact_sleep = contact_sleep
 
@@ -246,6 +245,7 @@ class SimRobot:
         v.ctrl[:] = self._slope
         v.feedforward[:] = v.qfrc_bias       # the controller's gravity + Coriolis model
         mujoco.mj_step(m, d, self._nstep)
+        self._rne_fresh = False
         if self._pending:
             # the next period holds this setpoint unless a new one arrives
             self._q_cmd = self._q_target
@@ -371,6 +371,7 @@ class SimRobot:
     def _ideal_ft(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
         """Wrench the tool exerts on the sensor, in the sensor frame about its origin."""
         mujoco.mj_rnePostConstraint(m, d)
+        self._rne_fresh = True
         # cfrc_int: [torque, force] the parent exerts on the body, about the subtree com of
         # the kinematic tree's root, world axes (MuJoCo's force/torque sensors report this
         # wrench in the site frame; the tool exerts its negative on the sensor)
@@ -380,38 +381,15 @@ class SimRobot:
         return -buf[self._force_first]
 
     def _external_wrench(self, d: mujoco.MjData) -> np.ndarray:
+        """What the environment and the hand exert on the tool body, in the sensor frame
+        about its origin: MuJoCo's cfrc_ext of the tool (its contacts' forces and the applied
+        hand wrench, [torque, force] about the root's subtree com, world axes), moved there."""
         if self._hand_force is None and d.ncon == 0:
             return np.zeros(6)                   # nothing touches the tool
-        m = self._m
-        site = self._ft_site
-        origin = d.site_xpos[site] if site is not None else d.xpos[self._tool]
-        xmat = d.site_xmat[site] if site is not None else d.xmat[self._tool]
-        out = np.zeros(6)
-        if self._hand_force is not None:
-            # [torque, force] at the contact point, moved to the sensor frame in one C call
-            f, t, p = self._hand_force
-            spatial = self._spatial_buf
-            spatial[:3], spatial[3:] = t, f
-            buf = self._ft_buf
-            mujoco.mju_transformSpatial(buf, spatial, 1, origin, p, xmat)
-            out[:3], out[3:] = buf[3:], buf[:3]
-        if d.ncon:
-            rot = xmat.reshape(3, 3)
-            force = np.zeros(3)
-            torque = np.zeros(3)
-            geoms = d.contact.geom[: d.ncon]
-            on_tool = self._is_tool_geom[geoms]
-            buf = np.zeros(6)
-            for i in np.flatnonzero(on_tool.any(axis=1)):
-                mujoco.mj_contactForce(m, d, int(i), buf)
-                c = d.contact[int(i)]
-                frame = c.frame.reshape(3, 3)
-                # the contact force acts on geom2, from geom1, along the normal geom1 -> geom2
-                f = buf[:3] @ frame
-                if on_tool[i, 0]:
-                    f = -f
-                force += f
-                torque += _cross(c.pos - origin, f)
-            out[:3] += force @ rot
-            out[3:] += torque @ rot
-        return out
+        if not self._rne_fresh:
+            mujoco.mj_rnePostConstraint(self._m, d)
+            self._rne_fresh = True
+        v = self._v
+        buf = self._ext_buf
+        mujoco.mju_transformSpatial(buf, v.tool_cfrc_ext, 1, v.sensor_origin, v.root_com, v.sensor_mat)
+        return buf[self._force_first]
