@@ -9,13 +9,16 @@ after trial:
    position control) until the pin touches;
 3. align: the same reference with compliant lateral gains, the pin sliding down the hole's
    lead-in until its end is in the bore;
-4. insert: a second, lower set of gains (stiffer laterally, where the bore is rigid) until
+4. insert: a second set of gains (lower in rotation; the push along the pin's present
+   axis, which the bore turns: the nominal pose is rebased on the command every 0.1 s) until
    the pin is `success_depth` deep (success), or it stops making progress for `stall_s`
    (a jam), runs out of time or presses beyond the trial's force ceiling (a failure, logged);
 5. retract: let go under a zero reference, then lift along the hole's axis with the speed
-   ramped up, laterally compliant, waiting while the pin resists; and on to the next hole.
+   ramped up, sideways compliant, the orientation held, waiting while the pin resists; and
+   on to the next hole.
 
-Torques are measured about a compliance centre 5 mm beyond the pin's end, inside the hole.
+The spring-damper sits at a compliance centre 5 mm beyond the pin's end, inside the hole, as
+in a remote-centre compliance: torques are measured and rotations made about it.
 The wrench comes from the tared F/T sensor (a WrenchSource; an estimator for sensorless
 insertion). Each frame logs the reference (/reference/wrench, pin-tip frame); phases and
 the outcome of every trial are events.
@@ -52,13 +55,15 @@ def _gains(lateral: float, axial: float, rotation: float) -> AdmittanceGains:
 # measured on the simulated VS060 with the 0.1 mm-clearance hole (see the README):
 DESCEND = _gains(1000.0, 1000.0, 5.0)       # in the air: 5 N -> 5 mm/s
 ALIGN = _gains(1000.0, 12000.0, 5.0)        # on the lead-in: compliant sideways, firm along the pin
-INSERT = _gains(12000.0, 2000.0, 2.0)       # in the bore: the walls are rigid, the pin slides on
+INSERT = _gains(4000.0, 2000.0, 2.0)        # in the bore: the pin slides on, finding the axis
 CONTROLLED = (True, True, True, True, True, False)    # the twist about the pin: position
 PRE_HEIGHT = 0.02                                      # m: planned to here above the start
-LATERAL = (True, True, False, True, True, False)
+LATERAL = (True, True, False, False, False, False)   # the retract's lift: sideways compliant only
+RELEASE = (True, True, True, False, False, False)
 RELEASE_S = 0.3          # s of letting go before the pin is pulled out
 RAMP_S = 0.5             # s to reach the retract speed
 PULL_LIMIT = 20.0        # N along the pin: above it the lift waits
+REBASE = 10              # periods: in the bore the push follows the pin's axis this often
 
 
 @dataclass(frozen=True)
@@ -160,11 +165,12 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 
         def retract(rot: np.ndarray, p: np.ndarray, depth: float) -> None:
             """Out of the hole along its axis: first let go (the push and any wedge relaxed
-            under a zero reference on every controlled axis), then lift with the speed ramped
-            up, sideways and in rotation compliant with the bore's gains, the lift held while
-            the pin resists being pulled."""
+            under a zero reference along and across the pin), then lift with the speed ramped
+            up, sideways compliant with the bore's gains and the orientation held (a pin free
+            to turn is turned into a wedge by the walls' friction), the lift held while the
+            pin resists being pulled."""
             log.event(stamp_ns(loop.state.stamp), "retract")
-            fc.selection[:] = CONTROLLED
+            fc.selection[:] = RELEASE
             reference[:] = 0.0
             fc.admittance.set_gains(cfg.insert)
             loop.run((fc.command(robot.read_state(), (rot, p), reference) for _ in range(release)), limit=spec.frames)
@@ -221,6 +227,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 fc.reset(robot.read_state().position)
                 reference[:] = [0.0, 0.0, cfg.push, 0.0, 0.0, 0.0]
                 trial = _Trial()
+                nominal = [rot, p_start]
                 into_bore = rim - hole.chamfer - 0.0005         # the end 0.5 mm inside the bore
 
                 def inserting() -> Iterator[tuple[np.ndarray, np.ndarray]]:
@@ -238,6 +245,11 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                             trial.phase = "insert"
                             fc.admittance.set_gains(cfg.insert)
                             log.event(stamp_ns(s.stamp), "insert", depth_mm=trial.depth * 1e3)
+                        if trial.phase == "insert" and trial.k % REBASE == 0:
+                            # pushed along the pin as it is now, which the bore has turned
+                            # toward its axis: along the start's tilted axis the push would
+                            # press the pin into the wall (5 deg: 9 % of it sideways)
+                            nominal[:] = fc.rebase()
                         if trial.depth >= cfg.success_depth:
                             trial.outcome = "inserted"
                             return
@@ -250,7 +262,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                             trial.outcome = "jammed"
                             return
                         trial.k += 1
-                        yield fc.command(s, (rot, p_start), reference)
+                        yield fc.command(s, (nominal[0], nominal[1]), reference)
                     trial.outcome = "timeout"
                 loop.run(inserting(), limit=spec.frames)
                 if trial.outcome is None:                       # the episode ended mid-trial
@@ -259,7 +271,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 counts["inserted" if ok else "failed"] += 1
                 log.event(stamp_ns(loop.state.stamp), "success" if ok else "failure", outcome=trial.outcome,
                           depth_mm=trial.depth * 1e3, seconds=trial.k * dt)
-                retract(rot, p_start, max(trial.depth, 0.0))
+                retract(nominal[0], nominal[1], max(trial.depth, 0.0))
         except (IKError, RecipeError) as exc:
             stop = str(exc)
         finally:

@@ -6,7 +6,8 @@ Each control period:
                (minus what the WrenchSource gives, moved to the tool tip and rotated)
     e        = S (w_ref - w)                       S: the force-controlled axes (hybrid scheme)
     M a + D v + K x = e                            a virtual mass-damper(-spring) per axis
-    p_cmd    = p_nom + R_F x[:3],  R_cmd = R_F exp(x[3:]) R_F^T R_nom
+    p_cmd    = p_nom + R_F x[:3],  R_cmd = R_F exp(x[3:]) R_F^T R_nom     (about the tip, or
+               the compliance centre c beyond it: p_cmd += c (z_nom - z_cmd))
     q_cmd    = one differential-IK step from the last command to (R_cmd, p_cmd)
 
 x is the offset of the commanded tool pose from the nominal one (what the recipe's motion
@@ -109,8 +110,10 @@ class ForceController:
     `task_rotation` fixes the task frame in the base (3, 3); None makes it the nominal tool
     frame (it moves with the tool). `selection`: the force-controlled axes. `bounds`: a box
     (lo, hi, base frame, m) the commanded tip never leaves; the offset stops at its walls.
-    `compliance_centre`: torques are measured about the point this far (m) beyond the tip
-    along the frame's z axis; rotations turn about the tip.
+    `compliance_centre`: the point this far (m) beyond the tip along the tool's z axis is
+    where the virtual spring-damper sits, as in a remote-centre compliance: torques are
+    measured about it, the linear offset moves it and rotations turn about it, so that a
+    force through it only translates and a moment about it only rotates.
     """
 
     def __init__(self, model: RobotModel, source: WrenchSource, gains: AdmittanceGains, period: float,
@@ -134,8 +137,10 @@ class ForceController:
         self._to_tip = np.eye(6)
         self._to_tip[3:, :3] = -np.array([[0.0, -tip[2], tip[1]], [tip[2], 0.0, -tip[0]],
                                           [-tip[1], tip[0], 0.0]])
+        self.compliance_centre = float(compliance_centre)
         self.bounds = None if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
         self.q_cmd: np.ndarray | None = None
+        self.pose_cmd: tuple[np.ndarray, np.ndarray] | None = None   # the last commanded (R, p)
         self.wrench = np.zeros(6)      # the last measured applied wrench, task frame
         self.error = np.zeros(6)
 
@@ -143,6 +148,21 @@ class ForceController:
         """Start from the robot at q: no offset, the command where the robot is."""
         self.admittance.reset()
         self.q_cmd = np.array(q, dtype=float)
+
+    def rebase(self) -> tuple[np.ndarray, np.ndarray]:
+        """Make the last commanded pose the nominal one: the offset restarts from zero, its
+        velocity kept. Returns that pose, for the caller to command from. With the task frame
+        moving with the tool, its axes then turn with what the admittance has turned (a pin
+        pushed along its own axis, not along the axis it started with); with springs, they
+        pull toward the new pose from then on."""
+        if self.pose_cmd is None:
+            raise RuntimeError("rebase() before the first command")
+        self.admittance.x[:] = 0.0
+        r, p = self.pose_cmd
+        # re-orthonormalized: rebased every few periods, products of rotations would drift
+        r = pin.Quaternion(r).normalized().toRotationMatrix()
+        self.pose_cmd = (r, p)
+        return r, p
 
     def applied_wrench(self, state: RobotState, frame: np.ndarray) -> np.ndarray:
         """What the tool applies, about the tip, in `frame` (3, 3 in base), from the source."""
@@ -165,6 +185,16 @@ class ForceController:
         self.error = self.selection * (np.asarray(reference, dtype=float) - self.wrench)
         x = self.admittance.update(self.error)
         p = p_nom + frame @ x[:3]
+        rotated = bool(x[3:].any())
+        if not rotated:
+            r = r_nom
+        elif self.task_rotation is None:     # frame is r_nom: R_F exp(x) R_F^T R_nom = R_nom exp(x)
+            r = r_nom @ pin.exp3(x[3:])
+        else:
+            r = frame @ pin.exp3(x[3:]) @ frame.T @ r_nom
+        if rotated and self.compliance_centre:
+            # turned about the compliance centre, not the tip: the tip swings about it
+            p = p + (r_nom[:, 2] - r[:, 2]) * self.compliance_centre
         if self.bounds is not None:
             inside = np.clip(p, *self.bounds)
             if not np.array_equal(inside, p):          # at a wall: stop there, no push into it
@@ -173,8 +203,8 @@ class ForceController:
                 x[:3] = frame.T @ (inside - p_nom)
                 a.v[:3] = (x[:3] - before) / self.period
                 p = inside
-        r = r_nom if not x[3:].any() else frame @ pin.exp3(x[3:]) @ frame.T @ r_nom
         q = self.ik.step(self.q_cmd, r, p)
         qd = (q - self.q_cmd) / self.period
         self.q_cmd = q
+        self.pose_cmd = (r, p)
         return q, qd
