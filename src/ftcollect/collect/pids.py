@@ -17,8 +17,10 @@ after trial:
    ramped up, sideways compliant, the orientation held, waiting while the pin resists; and
    on to the next hole.
 
-The spring-damper sits at a compliance centre 5 mm beyond the pin's end, inside the hole, as
-in a remote-centre compliance: torques are measured and rotations made about it.
+The spring-damper sits at a compliance centre 20 mm beyond the pin's end, inside the hole,
+as in a remote-centre compliance: torques are measured and rotations made about it. Stuck in
+the bore for a second, the pin backs off for 0.3 s (the walls' friction, reversed, unloads
+the moment that would turn it into a wedge) and pushes on.
 The wrench comes from the tared F/T sensor (a WrenchSource; an estimator for sensorless
 insertion). Each frame logs the reference (/reference/wrench, pin-tip frame); phases and
 the outcome of every trial are events.
@@ -54,7 +56,7 @@ def _gains(lateral: float, axial: float, rotation: float) -> AdmittanceGains:
 
 # measured on the simulated VS060 with the 0.1 mm-clearance hole (see the README):
 DESCEND = _gains(1000.0, 1000.0, 5.0)       # in the air: 5 N -> 5 mm/s
-ALIGN = _gains(1000.0, 12000.0, 5.0)        # on the lead-in: compliant sideways, firm along the pin
+ALIGN = _gains(500.0, 6000.0, 5.0)          # on the lead-in: compliant sideways, firmer along the pin
 INSERT = _gains(4000.0, 2000.0, 2.0)        # in the bore: the pin slides on, finding the axis
 CONTROLLED = (True, True, True, True, True, False)    # the twist about the pin: position
 PRE_HEIGHT = 0.02                                      # m: planned to here above the start
@@ -63,6 +65,9 @@ RELEASE = (True, True, True, False, False, False)
 RELEASE_S = 0.3          # s of letting go before the pin is pulled out
 RAMP_S = 0.5             # s to reach the retract speed
 PULL_LIMIT = 20.0        # N along the pin: above it the lift waits
+UNSTICK_S = 1.0          # s without 0.5 mm of progress in the bore: back off
+BACKOFF_S = 0.3          # s of pulling back
+BACKOFF_PULL = 2.0       # N
 REBASE = 10              # periods: in the bore the push follows the pin's axis this often
 
 
@@ -84,7 +89,7 @@ class PidsConfig:
     force_ceiling: float = 120.0       # N: a trial pressing harder ends as a failure
     torque_ceiling: float = 8.0        # Nm at the sensor, likewise (the monitor stops at 15)
     retract_speed: float = 0.01        # m/s
-    compliance_centre: float = 0.005   # m beyond the pin's end
+    compliance_centre: float = 0.020   # m beyond the pin's end
     descend: AdmittanceGains = DESCEND
     align: AdmittanceGains = ALIGN
     insert: AdmittanceGains = INSERT
@@ -109,6 +114,8 @@ class _Trial:
     k: int = 0
     phase: str = "descend"
     outcome: str | None = None
+    backoff_until: int = -1        # period the current back-off ends
+    unstuck_k: int = 0             # period of the last back-off's end
 
 
 def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
@@ -208,6 +215,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                                  compliance_centre=cfg.compliance_centre)
             trial_frames = int(round(cfg.trial_timeout_s / dt))
             release, ramp = int(round(RELEASE_S / dt)), int(round(RAMP_S / dt))
+            unstick_after, backoff = int(round(UNSTICK_S / dt)), int(round(BACKOFF_S / dt))
             stall = int(round(cfg.stall_s / dt))
             while loop.frames < spec.frames and loop.stop is None:
                 hole = holes[counts["trials"] % len(holes)]
@@ -229,6 +237,19 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 trial = _Trial()
                 nominal = [rot, p_start]
                 into_bore = rim - hole.chamfer - 0.0005         # the end 0.5 mm inside the bore
+
+                def unstick(trial: _Trial, stamp: float) -> None:
+                    """Stuck in the bore (no progress for UNSTICK_S): pull back gently for
+                    BACKOFF_S, which reverses the walls' friction and the moment it puts on
+                    the pin (pushed on, that moment turns the pin into a wedge), then push on."""
+                    if trial.k == trial.backoff_until:
+                        reference[2] = cfg.push
+                        trial.unstuck_k = trial.k
+                    elif trial.k > trial.backoff_until and min(trial.k - trial.best_k,
+                                                               trial.k - trial.unstuck_k) > unstick_after:
+                        reference[2] = -BACKOFF_PULL
+                        trial.backoff_until = trial.k + backoff
+                        log.event(stamp_ns(stamp), "back_off", depth_mm=trial.depth * 1e3)
 
                 def inserting() -> Iterator[tuple[np.ndarray, np.ndarray]]:
                     for _ in range(trial_frames):
@@ -261,6 +282,8 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                         if trial.phase != "descend" and trial.k - trial.best_k > stall:
                             trial.outcome = "jammed"
                             return
+                        if trial.phase == "insert":
+                            unstick(trial, s.stamp)
                         trial.k += 1
                         yield fc.command(s, (nominal[0], nominal[1]), reference)
                     trial.outcome = "timeout"
