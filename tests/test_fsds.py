@@ -116,14 +116,19 @@ def _fsds_in_background(out: Path, episode: str, ready) -> subprocess.Popen:
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.time() + 120
     while time.time() < deadline:
-        if ready(list(out.glob("*.mcap")), list(out.glob("*.mcap.active"))):
-            break
-        time.sleep(0.05)
+        try:
+            if ready(list(out.glob("*.mcap")), list(out.glob("*.mcap.active"))):
+                break
+        except FileNotFoundError:        # the active file was just closed and renamed
+            pass
+        time.sleep(0.01)
     return proc
 
 
 def test_sigkill_leaves_earlier_episodes_intact_and_the_active_file_recoverable(tmp_path):
-    proc = _fsds_in_background(tmp_path, "20s", lambda done, active: len(done) >= 2 and active
+    # 60 s episodes: the active log passes 400 kB a quarter of the way in, so the kill lands
+    # well inside an episode however fast the simulator runs
+    proc = _fsds_in_background(tmp_path, "60s", lambda done, active: len(done) >= 2 and active
                                and active[0].stat().st_size > 400_000)
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate()
