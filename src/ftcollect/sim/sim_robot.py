@@ -150,6 +150,9 @@ class SimRobot:
         d = mujoco.MjData(m)
         # the F/T reading is computed once per period from cfrc_int, not at every physics step
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+        # one kinematic tree (the arm; fixtures are static): island discovery finds the same
+        # single island at every physics step, ~6 % of a contact step, with the same result
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_ISLAND
         d.qpos[:n] = self._start
         d.act[:n] = self._start
         mujoco.mj_forward(m, d)
