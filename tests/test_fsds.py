@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import subprocess
 import sys
 import time
@@ -12,7 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+import zstandard
 from mcap.reader import make_reader
+from mcap.records import Chunk, MessageIndex
+from mcap.stream_reader import StreamReader
 from rosbags.highlevel import AnyReader
 
 from ftcollect.cli import main
@@ -205,19 +209,64 @@ def test_ctrl_c_finishes_the_current_log_cleanly(tmp_path):
     assert b"fsds_start" in events[0].data and b"fsds_end" in events[-1].data   # the end, written on the way out
 
 
-def test_one_struct_frame_path_writes_the_same_file_as_message_by_message(tmp_path):
+def _records(path):
+    """(messages in file order, index entries that do not point at their message)."""
+    messages, bad, chunk = [], 0, b""
+    with open(path, "rb") as f:
+        for record in StreamReader(f, skip_magic=False, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                chunk = zstandard.ZstdDecompressor().decompress(record.data, max_output_size=record.uncompressed_size)
+                pos = 0
+                while pos < len(chunk):
+                    op, length = struct.unpack_from("<BQ", chunk, pos)
+                    if op == 0x05:
+                        cid, seq, t, pub = struct.unpack_from("<HIQQ", chunk, pos + 9)
+                        messages.append((cid, seq, t, pub, chunk[pos + 31:pos + 9 + length]))
+                    pos += 9 + length
+            elif isinstance(record, MessageIndex):
+                for t, offset in record.records:
+                    op, _, cid, _, log_time = struct.unpack_from("<BQHIQ", chunk, offset)
+                    bad += (op, cid, log_time) != (0x05, record.channel_id, t)
+    return messages, bad
+
+
+def test_buffered_frames_write_what_message_by_message_writes(tmp_path):
+    """Frames wait in a block of packed records until their chunk fills. The file must hold
+    what adding each message on its own writes: the same records in the same order, and
+    message indexes that point at them (with events between frames, which flush the block,
+    and a frame without its F/T reading, which changes the block's layout)."""
     names = tuple(f"joint{i}" for i in range(1, 7))
     rng = np.random.default_rng(0)
-    frames = [(k * 10_000_000, *[rng.normal(size=6) for _ in range(6)]) for k in range(1000)]
+    frames = [(k * 10_000_000, *[rng.normal(size=6) for _ in range(7)]) for k in range(1500)]
     fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
-    with LogWriter(fast, {}, names, with_truth=True) as w:
-        for t, q, i, ft, c, cv, tw in frames:
-            w.write_values(t, q, i, ft, c, cv, tw)
-    with LogWriter(slow, {}, names, with_truth=True) as w:
-        js, wr, cmd = w._packers
-        ch = w._frame_channels
-        for t, q, i, ft, c, cv, tw in frames:
-            w._writer.add_frame(t, w.frames, [(ch[0], js(t, q, i)), (ch[1], wr(t, ft)),
-                                              (ch[2], cmd(t, c, cv)), (ch[3], wr(t, tw))])
+
+    def events(w, k, t):
+        if k % 333 == 5:
+            w.event(t, "phase", k=k)
+
+    with LogWriter(fast, {}, names, with_truth=True, with_reference=True, chunk_size=64 * 1024) as w:
+        for k, (t, q, i, ft, c, cv, tw, ref) in enumerate(frames):
+            events(w, k, t)
+            w.write_values(t, q, i, None if k == 700 else ft, c, cv, tw, ref)
+    with LogWriter(slow, {}, names, with_truth=True, with_reference=True, chunk_size=64 * 1024) as w:
+        L, ch = w._layouts, w._channels
+        for k, (t, q, i, ft, c, cv, tw, ref) in enumerate(frames):
+            events(w, k, t)
+            msgs = [("/joint_states", L["joint_states"].pack(t, q, i))]
+            if k != 700:
+                msgs.append(("/ft_sensor/wrench", L["wrench"].pack_flat(t, ft)))
+            msgs += [("/joint_command", L["command"].pack(t, c, cv)),
+                     ("/sim/external_wrench", L["wrench"].pack_flat(t, tw))]
+            for topic, data in msgs:
+                w._writer.add_message(ch[topic], log_time=t, data=data, publish_time=t, sequence=k)
+            w._add("/reference/wrench", t, L["reference"].pack_flat(t, ref))
             w.frames += 1
-    assert fast.read_bytes() == slow.read_bytes()
+    (got, bad), (want, _) = _records(fast), _records(slow)
+    assert got == want and len(got) == 5 * 1500 - 1 + 5 and bad == 0
+    with open(fast, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        refs = [m for _, _, m in reader.iter_messages(topics=["/reference/wrench"])]
+    assert summary.statistics.message_count == len(want) and len(summary.chunk_indexes) > 5
+    assert [m.sequence for m in refs] == list(range(1500))
+    assert np.array_equal(np.frombuffer(refs[-1].data[-48:], "<f8"), frames[-1][-1])

@@ -4,8 +4,10 @@ The writer: chunked, zstd, indexed, with CRCs.
 
 The `mcap` package's Writer builds a dataclass and several small writes per message
 (~10 us); at four messages per 10 ms frame that alone would cap a simulated collection
-near 70x real time. This writer packs each message record with one struct call into the
-open chunk and does the per-chunk work (compression, CRC, message indexes) once per chunk.
+near 70x real time. This writer takes a single message record in one struct call, or a
+block of instants whose messages have fixed sizes (RecordBlock: the records live in a numpy
+buffer, a frame costs the copy of its arrays, and headers, stamps and index entries are
+set per block); the per-chunk work (compression, CRC, message indexes) runs once a chunk.
 The file layout is the one the `mcap` Writer produces (header; schemas and channels;
 metadata; chunks, each followed by its message indexes; data end; summary with schemas,
 channels, statistics, metadata and chunk indexes; summary offsets; footer), and tests read
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
 
+import numpy as np
 import zstandard
 from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
@@ -55,6 +58,90 @@ def _map(m: dict[str, str]) -> bytes:
 
 def _record(opcode: int, content: bytes) -> bytes:
     return struct.pack("<BQ", opcode, len(content)) + content
+
+
+def _index_body(entries: list) -> bytes:
+    """A message index's (log time, offset) pairs as uint64 LE, from single pairs and blocks."""
+    if all(isinstance(e, tuple) for e in entries):
+        return struct.pack(f"<{2 * len(entries)}Q", *(v for e in entries for v in e))
+    parts, run = [], []
+    for e in entries:
+        if isinstance(e, tuple):
+            run.append(e)
+            continue
+        if run:
+            parts.append(np.array(run, dtype=np.uint64))
+            run = []
+        parts.append(e)
+    if run:
+        parts.append(np.array(run, dtype=np.uint64))
+    return np.concatenate(parts).astype("<u8").tobytes()
+
+
+class RecordBlock:
+    """Instants buffered as the bytes of their message records, for McapWriter.add_block.
+
+    Every instant has the same messages, each of a fixed size. `messages` gives per message
+    its channel id, its payload template (the serialized message with its fixed parts set),
+    the offset of its stamp (int32 s, uint32 ns) in the payload or None, and the
+    (offset, count) of its float64 arrays. Row r of the block is instant r's records, header
+    and payload, as the file holds them: per instant the caller writes only `times[r]` and
+    the arrays (`arrays[m][j][r] = values`, message m, array j); `pack` sets the sequence
+    numbers, times and stamps of all rows at once and returns their bytes.
+    """
+
+    def __init__(self, messages: list[tuple[int, bytes, int | None, list[tuple[int, int]]]],
+                 capacity: int) -> None:
+        head = "<" + MESSAGE_HEADER
+        at = {name: struct.calcsize(head[:i]) for name, i in (("sequence", 4), ("log", 5), ("publish", 6))}
+        template = b""
+        names: list[str] = []
+        formats: list = []
+        offsets: list[int] = []
+        entries = []
+        array_fields: list[list[str]] = []
+        self._stamped: list[bool] = []
+        for m, (channel_id, payload, stamp, arrays) in enumerate(messages):
+            start = len(template)
+            entries.append((channel_id, start))
+            template += _MESSAGE.pack(OP_MESSAGE, _MESSAGE_FIXED + len(payload), channel_id, 0, 0, 0) + payload
+            body = start + MESSAGE_RECORD_OVERHEAD
+            names += [f"seq{m}", f"log{m}", f"pub{m}"]
+            formats += ["<u4", "<u8", "<u8"]
+            offsets += [start + at["sequence"], start + at["log"], start + at["publish"]]
+            self._stamped.append(stamp is not None)
+            if stamp is not None:
+                names += [f"sec{m}", f"nsec{m}"]
+                formats += ["<i4", "<u4"]
+                offsets += [body + stamp, body + stamp + 4]
+            array_fields.append([])
+            for j, (offset, count) in enumerate(arrays):
+                names.append(f"a{m}_{j}")
+                formats.append(("<f8", (count,)))
+                offsets.append(body + offset)
+                array_fields[-1].append(names[-1])
+        self.row_size = len(template)
+        self.capacity = capacity
+        self.entries = tuple(entries)
+        self._bytes = np.tile(np.frombuffer(template, dtype=np.uint8), (capacity, 1))
+        dtype = np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": self.row_size})
+        self._rows = self._bytes.view(dtype).reshape(capacity)
+        self.times = np.zeros(capacity, dtype=np.int64)
+        self.arrays = tuple(tuple(self._rows[name] for name in fields) for fields in array_fields)
+
+    def pack(self, k: int, sequences: tuple[int, ...]) -> bytes:
+        """The first k rows, message m numbered from sequences[m] on."""
+        rows, t = self._rows[:k], self.times[:k]
+        sec, nsec = np.divmod(t, 1_000_000_000)
+        step = np.arange(k, dtype=np.int64)
+        for m, first in enumerate(sequences):
+            rows[f"seq{m}"] = first + step
+            rows[f"log{m}"] = t
+            rows[f"pub{m}"] = t
+            if self._stamped[m]:
+                rows[f"sec{m}"] = sec
+                rows[f"nsec{m}"] = nsec
+        return self._bytes[:k].tobytes()
 
 
 class McapWriter:
@@ -91,7 +178,9 @@ class McapWriter:
     def _open_chunk(self) -> None:
         self._buf: list[bytes] = []
         self._buf_size = 0
-        self._index: dict[int, list[tuple[int, int]]] = defaultdict(list)
+        # per channel, in record order: (log time, offset) of single messages, or (k, 2)
+        # arrays of them from add_block
+        self._index: dict[int, list[tuple[int, int] | np.ndarray]] = defaultdict(list)
         self._chunk_start: int | None = None
         self._chunk_end = 0
 
@@ -140,45 +229,34 @@ class McapWriter:
         if self._buf_size >= self.chunk_size:
             self._flush_chunk()
 
-    def add_frame(self, log_time: int, sequence: int, messages: list[tuple[int, bytes]]) -> None:
-        """Several messages of one instant (channel id, data), as add_message() each."""
-        buf, index, counts = self._buf, self._index, self._counts
-        size = self._buf_size
-        pack = _MESSAGE.pack
-        for channel_id, data in messages:
-            index[channel_id].append((log_time, size))
-            header = pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence, log_time, log_time)
-            buf.append(header)
-            buf.append(data)
-            size += len(header) + len(data)
-            counts[channel_id] += 1
-        self._buf_size = size
-        self._message_count += len(messages)
-        if self._chunk_start is None or log_time < self._chunk_start:
-            self._chunk_start = log_time
-        if log_time > self._chunk_end:
-            self._chunk_end = log_time
-        if size >= self.chunk_size:
-            self._flush_chunk()
-
-    def add_records(self, log_time: int, blob: bytes, entries: tuple[tuple[int, int], ...]) -> None:
-        """Message records of one instant packed by the caller into `blob` (opcode, length,
-        channel, sequence, times, data each, as add_message writes them); `entries` gives
-        each record's (channel id, offset in blob) for the indexes."""
-        size = self._buf_size
-        index, counts = self._index, self._counts
+    def add_block(self, times: np.ndarray, blob: bytes, row_size: int,
+                  entries: tuple[tuple[int, int], ...]) -> None:
+        """Message records of several instants packed by the caller into `blob`: row r
+        (`row_size` bytes at r * row_size) holds the records of instant times[r] (int64 ns),
+        one per (channel id, offset in the row) of `entries`, as add_message writes them."""
+        k = len(times)
+        if k == 0:
+            return
+        t = times.astype(np.uint64)
+        rows = self._buf_size + row_size * np.arange(k, dtype=np.uint64)
         for channel_id, offset in entries:
-            index[channel_id].append((log_time, size + offset))
-            counts[channel_id] += 1
+            self._index[channel_id].append(np.stack([t, rows + offset], axis=1))
+            self._counts[channel_id] += k
         self._buf.append(blob)
-        self._buf_size = size + len(blob)
-        self._message_count += len(entries)
-        if self._chunk_start is None or log_time < self._chunk_start:
-            self._chunk_start = log_time
-        if log_time > self._chunk_end:
-            self._chunk_end = log_time
+        self._buf_size += len(blob)
+        self._message_count += k * len(entries)
+        first, last = int(times.min()), int(times.max())
+        if self._chunk_start is None or first < self._chunk_start:
+            self._chunk_start = first
+        if last > self._chunk_end:
+            self._chunk_end = last
         if self._buf_size >= self.chunk_size:
             self._flush_chunk()
+
+    @property
+    def chunk_room(self) -> int:
+        """Bytes the open chunk takes before it is written out."""
+        return self.chunk_size - self._buf_size
 
     def flush(self) -> None:
         """Close the open chunk now (it is what a crash would lose)."""
@@ -199,8 +277,7 @@ class McapWriter:
         index_offsets = []
         index_start = self._offset
         for cid in sorted(self._index):
-            entries = self._index[cid]
-            body = struct.pack(f"<{2 * len(entries)}Q", *(v for e in entries for v in e))
+            body = _index_body(self._index[cid])
             index_offsets.append((cid, self._offset))
             self._write(_record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(body)) + body))
         offsets = b"".join(struct.pack("<HQ", cid, off) for cid, off in index_offsets)

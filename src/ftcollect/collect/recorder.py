@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -20,8 +19,7 @@ import numpy as np
 
 from ftcollect import __version__
 from ftcollect.errors import FtcollectError
-from ftcollect.mcapfile import (ACTIVE_SUFFIX, MESSAGE_HEADER, MESSAGE_RECORD_OVERHEAD, OP_MESSAGE, McapWriter,
-                               recover)
+from ftcollect.mcapfile import ACTIVE_SUFFIX, MESSAGE_RECORD_OVERHEAD, McapWriter, RecordBlock, recover
 from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
 
 __all__ = ["ACTIVE_SUFFIX", "CHUNK_SIZE", "Frame", "LogError", "LogWriter", "recover"]
@@ -100,37 +98,23 @@ class LogWriter:
                                                     **self.metadata}.items()})
         self._writer = w
         self._layouts = _layouts(self.joint_names, self.ft_frame, self.reference_frame)
-        self._packers = (self._layouts["joint_states"].pack, self._layouts["wrench"].pack_flat,
-                         self._layouts["command"].pack)
-        ch = self._channels
-        self._frame_channels = (ch["/joint_states"], ch["/ft_sensor/wrench"], ch["/joint_command"],
-                                ch.get("/sim/external_wrench"))
-        # one struct for the four records of a usual frame (header + payload each)
-        L = self._layouts
-        fixed = MESSAGE_RECORD_OVERHEAD - 9          # record length counts from the channel id
-        self._len_js, self._len_ft, self._len_cmd = (fixed + L[k].size for k in ("joint_states", "wrench", "command"))
-        self._arg_builders = (L["joint_states"].args, L["wrench"].flat_args, L["command"].args)
-        self._frame_struct: struct.Struct | None = None
-        self._frame_entries: tuple[tuple[int, int], ...] = ()
-        c_true = self._frame_channels[3]
-        if c_true is not None:
-            parts = [(L["joint_states"].payload_format, L["joint_states"].size, self._frame_channels[0]),
-                     (L["wrench"].flat_format, L["wrench"].size, self._frame_channels[1]),
-                     (L["command"].payload_format, L["command"].size, self._frame_channels[2]),
-                     (L["wrench"].flat_format, L["wrench"].size, c_true)]
-            fmt, entries, offset = "<", [], 0
-            for payload_format, size, cid in parts:
-                fmt += MESSAGE_HEADER + payload_format
-                entries.append((cid, offset))
-                offset += MESSAGE_RECORD_OVERHEAD + size
-            self._frame_struct = struct.Struct(fmt)
-            self._frame_entries = tuple(entries)
+        # frames wait in a block of message records until their chunk is full (or an event
+        # comes): per frame only its arrays are copied in; see RecordBlock
+        self._blocks: dict[tuple[bool, bool, bool], tuple[RecordBlock, tuple]] = {}
+        self._block: RecordBlock | None = None
+        self._block_key: tuple[bool, bool, bool] | None = None
+        self._views: tuple = ()
+        self._times = np.zeros(0, dtype=np.int64)
+        self._rows = 0
+        self._row_limit = 0
+        self._block_frame0 = 0
         self._seq: dict[str, int] = {name: 0 for name in self._channels}
 
     def close(self) -> None:
         """Finish the file and rename it into place (also after Ctrl-C: the file is whole)."""
         if self._writer is None:
             return
+        self._flush_frames()
         self._writer.finish()
         self._file.close()
         self._writer = None
@@ -139,6 +123,7 @@ class LogWriter:
     # -- writing ---------------------------------------------------------------------------
     def _add(self, topic: str, stamp_ns: int, data: bytes) -> None:
         assert self._writer is not None
+        self._flush_frames()                  # the file keeps the order things happened in
         seq = self._seq[topic]
         self._writer.add_message(self._channels[topic], log_time=stamp_ns, data=data,
                                  publish_time=stamp_ns, sequence=seq)
@@ -150,31 +135,95 @@ class LogWriter:
 
     def write_values(self, t: int, position: np.ndarray, current: np.ndarray, wrench: np.ndarray | None,
                      command: np.ndarray, command_velocity: np.ndarray,
-                     true_wrench: np.ndarray | None) -> None:
-        """write() without building a Frame: the tick loop's path (t in ns)."""
-        c_js, c_ft, c_cmd, c_true = self._frame_channels
-        assert self._writer is not None
-        if wrench is not None and true_wrench is not None and self._frame_struct is not None:
-            # the usual frame: its four message records in one struct call
-            js_args, wr_args, cmd_args = self._arg_builders
-            seq = self.frames
-            args = [OP_MESSAGE, self._len_js, c_js, seq, t, t, *js_args(t, position, current),
-                    OP_MESSAGE, self._len_ft, c_ft, seq, t, t, *wr_args(t, wrench),
-                    OP_MESSAGE, self._len_cmd, c_cmd, seq, t, t, *cmd_args(t, command, command_velocity),
-                    OP_MESSAGE, self._len_ft, c_true, seq, t, t, *wr_args(t, true_wrench)]
-            self._writer.add_records(t, self._frame_struct.pack(*args), self._frame_entries)
-            self.frames += 1
-            return
-        js, wr, cmd = self._packers
-        msgs = [(c_js, js(t, position, current))]
+                     true_wrench: np.ndarray | None, reference: np.ndarray | None = None) -> None:
+        """write() without building a Frame: the tick loop's path (t in ns). `reference`: the
+        recipe's reference wrench of this frame, on /reference/wrench (as reference())."""
+        key = (wrench is not None, true_wrench is not None, reference is not None)
+        if key != self._block_key or self._rows == self._row_limit:
+            self._start_block(key)
+        r = self._rows
+        self._times[r] = t
+        js_position, js_effort, ft, cmd_position, cmd_velocity, truth, ref = self._views
+        js_position[r] = position
+        js_effort[r] = current
+        cmd_position[r] = command
+        cmd_velocity[r] = command_velocity
         if wrench is not None:
-            msgs.append((c_ft, wr(t, wrench)))
-        msgs.append((c_cmd, cmd(t, command, command_velocity)))
-        if true_wrench is not None and c_true is not None:
-            msgs.append((c_true, wr(t, true_wrench)))
-        # the frame's messages share its sequence number: the frame index of the episode
-        self._writer.add_frame(t, self.frames, msgs)
+            ft[r] = wrench
+        if true_wrench is not None:
+            truth[r] = true_wrench
+        if reference is not None:
+            ref[r] = reference
+        self._rows = r + 1
         self.frames += 1
+        if r + 1 == self._row_limit:
+            self._flush_frames()
+
+    def _start_block(self, key: tuple[bool, bool, bool]) -> None:
+        self._flush_frames()
+        if key not in self._blocks:
+            self._blocks[key] = self._make_block(key)
+        self._block, self._views = self._blocks[key]
+        self._times = self._block.times
+        self._block_key = key
+        # the block ends with the frame that fills the open chunk: chunks end where they
+        # would with one message at a time
+        assert self._writer is not None
+        room = max(1, -(-self._writer.chunk_room // self._block.row_size))
+        self._row_limit = min(self._block.capacity, room)
+        self._block_frame0 = self.frames
+
+    def _make_block(self, key: tuple[bool, bool, bool]) -> tuple[RecordBlock, tuple]:
+        with_ft, with_truth, with_reference = key
+        if with_truth and "/sim/external_wrench" not in self._channels:
+            raise LogError("this log was opened without with_truth=True")
+        if with_reference and "/reference/wrench" not in self._channels:
+            raise LogError("this log was opened without with_reference=True")
+        L, ch = self._layouts, self._channels
+
+        def message(topic: str, layout: FixedLayout, flat: bool = False) -> tuple:
+            arrays = list(layout.array_offsets)
+            if flat:           # a wrench's force and torque follow each other: one array of 6
+                arrays = [(arrays[0][0], sum(n for _, n in arrays))]
+            return ch[topic], layout.template, layout.stamp_offset, arrays
+
+        messages = [message("/joint_states", L["joint_states"])]
+        if with_ft:
+            messages.append(message("/ft_sensor/wrench", L["wrench"], flat=True))
+        messages.append(message("/joint_command", L["command"]))
+        if with_truth:
+            messages.append(message("/sim/external_wrench", L["wrench"], flat=True))
+        if with_reference:
+            messages.append(message("/reference/wrench", L["reference"], flat=True))
+        size = sum(MESSAGE_RECORD_OVERHEAD + len(m[1]) for m in messages)
+        block = RecordBlock(messages, capacity=-(-self.chunk_size // size) + 1)
+        arrays = iter(block.arrays)
+        js = next(arrays)
+        ft = next(arrays)[0] if with_ft else None
+        cmd = next(arrays)
+        truth = next(arrays)[0] if with_truth else None
+        ref = next(arrays)[0] if with_reference else None
+        return block, (js[0], js[1], ft, cmd[0], cmd[1], truth, ref)
+
+    def _flush_frames(self) -> None:
+        """The buffered frames to the writer (a full chunk goes to the file then)."""
+        k = self._rows
+        if not k:
+            return
+        block = self._block
+        assert block is not None and self._writer is not None and self._block_key is not None
+        frame0 = self._block_frame0
+        # the frame's messages share its sequence number, the frame index of the episode;
+        # /reference/wrench numbers its own messages
+        sequences = [frame0] * (len(block.entries) - self._block_key[2])
+        if self._block_key[2]:
+            topic = "/reference/wrench"
+            sequences.append(self._seq[topic])
+            self._seq[topic] += k
+        self._writer.add_block(block.times[:k], block.pack(k, tuple(sequences)), block.row_size, block.entries)
+        self._rows = 0
+        self._row_limit = 0
+        self._block_frame0 = self.frames
 
     def reference(self, stamp_ns: int, wrench: np.ndarray) -> None:
         """The recipe's reference wrench (6,) N, Nm in its task frame, on /reference/wrench."""

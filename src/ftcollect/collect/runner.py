@@ -51,9 +51,7 @@ class TickLoop:
         send, step, read = self.robot.send_setpoint, self.robot.step, self.robot.read_state
         check = self.monitor.check if self.monitor is not None else None
         write = self.log.write_values if self.log is not None else None
-        write_ref = self.log.reference if self.log is not None and self.reference is not None else None
-        reference = self.reference
-        held = np.zeros(6)
+        reference = self.reference if self.log is not None else None
         truth = self._truth
         frames = self.frames
         end = -1 if limit is None else limit
@@ -61,8 +59,6 @@ class TickLoop:
             return 0
         ran = 0
         for q, qd in setpoints:
-            if write_ref is not None:
-                held[:] = reference        # what this period's command was computed with
             send(q, qd)
             step()
             ran += 1
@@ -76,10 +72,10 @@ class TickLoop:
                     break
             if write is not None:
                 t = int(round(s.stamp * 1e9))
-                write(t, s.position, s.current, s.wrench, q,
-                      qd if qd is not None else np.zeros_like(q), truth() if truth is not None else None)
-                if write_ref is not None:
-                    write_ref(t, held)
+                # the reference this period's command was computed with (the recipe changes
+                # it only when computing the next); the log copies it
+                write(t, s.position, s.current, s.wrench, q, qd if qd is not None else np.zeros_like(q),
+                      truth() if truth is not None else None, reference)
                 frames += 1
                 if frames == end:
                     break
