@@ -93,6 +93,11 @@ class Admittance:
         return x
 
 
+def _within(p: list[float], lo: list[float], hi: list[float]) -> bool:
+    """lo <= p <= hi in every coordinate (False for a NaN)."""
+    return all(a <= v <= b for v, a, b in zip(p, lo, hi))
+
+
 def _limit(a: np.ndarray, bounds: tuple[float, float]) -> None:
     """Scale the linear and the angular half of `a` (6,) in place to norms <= bounds."""
     x0, x1, x2, r0, r1, r2 = a.tolist()          # six floats: cheaper than numpy reductions
@@ -138,11 +143,22 @@ class ForceController:
         self._to_tip[3:, :3] = -np.array([[0.0, -tip[2], tip[1]], [tip[2], 0.0, -tip[0]],
                                           [-tip[1], tip[0], 0.0]])
         self.compliance_centre = float(compliance_centre)
-        self.bounds = None if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
+        self.bounds = bounds
         self.q_cmd: np.ndarray | None = None
         self.pose_cmd: tuple[np.ndarray, np.ndarray] | None = None   # the last commanded (R, p)
         self.wrench = np.zeros(6)      # the last measured applied wrench, task frame
         self.error = np.zeros(6)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(lo, hi) (3,) m, base frame: the box the commanded tip stays in, or None."""
+        return self._box
+
+    @bounds.setter
+    def bounds(self, box: tuple[np.ndarray, np.ndarray] | None) -> None:
+        self._box = None if box is None else (np.asarray(box[0], float), np.asarray(box[1], float))
+        # as floats too: the per-period test is cheaper in Python than in numpy
+        self._walls = None if self._box is None else (*self._box, self._box[0].tolist(), self._box[1].tolist())
 
     def reset(self, q: np.ndarray) -> None:
         """Start from the robot at q: no offset, the command where the robot is."""
@@ -166,8 +182,7 @@ class ForceController:
 
     def applied_wrench(self, state: RobotState, frame: np.ndarray) -> np.ndarray:
         """What the tool applies, about the tip, in `frame` (3, 3 in base), from the source."""
-        r_tip, _ = self.ik.pose(state.position)
-        r_ft = r_tip @ self._r_tip_ft
+        r_ft = self.ik.rotation(state.position) @ self._r_tip_ft
         w = self._to_tip @ self.source.wrench(state, r_ft)
         # both halves rotated to the task frame at once; minus: what the tool applies
         return -(w.reshape(2, 3) @ (r_ft.T @ frame)).ravel()
@@ -185,7 +200,7 @@ class ForceController:
         self.error = self.selection * (np.asarray(reference, dtype=float) - self.wrench)
         x = self.admittance.update(self.error)
         p = p_nom + frame @ x[:3]
-        rotated = bool(x[3:].any())
+        rotated = any(x.tolist()[3:])        # (a NaN counts as turned, and fails the IK)
         if not rotated:
             r = r_nom
         elif self.task_rotation is None:     # frame is r_nom: R_F exp(x) R_F^T R_nom = R_nom exp(x)
@@ -195,14 +210,15 @@ class ForceController:
         if rotated and self.compliance_centre:
             # turned about the compliance centre, not the tip: the tip swings about it
             p = p + (r_nom[:, 2] - r[:, 2]) * self.compliance_centre
-        if self.bounds is not None:
-            inside = np.clip(p, *self.bounds)
-            if not np.array_equal(inside, p):          # at a wall: stop there, no push into it
-                a = self.admittance                    # x is a.x: clamp it, and v with it
-                before = x[:3] - a.v[:3] * self.period
-                x[:3] = frame.T @ (inside - p_nom)
-                a.v[:3] = (x[:3] - before) / self.period
-                p = inside
+        walls = self._walls
+        if walls is not None and not _within(p.tolist(), walls[2], walls[3]):
+            # at a wall: stop there, no push into it
+            inside = np.clip(p, walls[0], walls[1])
+            a = self.admittance                        # x is a.x: clamp it, and v with it
+            before = x[:3] - a.v[:3] * self.period
+            x[:3] = frame.T @ (inside - p_nom)
+            a.v[:3] = (x[:3] - before) / self.period
+            p = inside
         q = self.ik.step(self.q_cmd, r, p)
         qd = (q - self.q_cmd) / self.period
         self.q_cmd = q

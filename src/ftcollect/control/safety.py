@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from ftcollect.floats import max_abs
 from ftcollect.robot import RobotState
 
 
@@ -40,7 +42,7 @@ class SafetyMonitor:
         q = state.position
         # position limits: the nearest limit's distance, spent by each step's largest joint
         # move, and measured again only when used up (exact: no joint can cross unnoticed)
-        step = float(np.abs(q - self._prev).max()) if self._prev is not None else 0.0
+        step = max_abs(q - self._prev) if self._prev is not None else 0.0
         self._limit_clearance -= step
         if self._limit_clearance <= 0.0:
             margin = np.minimum(q - self._lo, self._hi - q)
@@ -56,9 +58,10 @@ class SafetyMonitor:
         self._prev = q
         w = state.wrench
         if w is not None:
-            f, t = w[:3], w[3:]
-            if f @ f > self._f2 or t @ t > self._t2:
-                fn, tn = float(np.sqrt(f @ f)), float(np.sqrt(t @ t))
+            f0, f1, f2, t0, t1, t2 = w.tolist()
+            ff, tt = f0 * f0 + f1 * f1 + f2 * f2, t0 * t0 + t1 * t1 + t2 * t2
+            if not (ff <= self._f2 and tt <= self._t2):          # a NaN reading stops too
+                fn, tn = math.sqrt(ff), math.sqrt(tt)
                 return (f"F/T magnitude {fn:.1f} N / {tn:.2f} Nm over {self.limits.max_force} N / "
                         f"{self.limits.max_torque} Nm")
         self._count += 1

@@ -10,10 +10,13 @@ would have to be told. ~15 us per period against ~60 us for the analytic solve +
 
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dposv
 
+from ftcollect.floats import max_abs
 from ftcollect.planners.numeric_ik import IKError
 from ftcollect.robots.model import RobotModel
 
@@ -30,14 +33,21 @@ class DifferentialIK:
         self.frame = frame
         self._pm, self._data, self._fid = pm, pm.createData(), pm.getFrameId(frame)
         self._damping = damping
+        self._damping_eye = damping * np.eye(6)
         self._max_error = max_error          # m (and rad): a larger jump is not a servo step
         self._lo, self._hi = model.position_limits[:, 0], model.position_limits[:, 1]
+        self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()
 
     def pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(R (3, 3), p (3,) m) of the frame at q."""
         pin.forwardKinematics(self._pm, self._data, q)
         m = pin.updateFramePlacement(self._pm, self._data, self._fid)
         return m.rotation.copy(), m.translation.copy()
+
+    def rotation(self, q: np.ndarray) -> np.ndarray:
+        """R (3, 3) of the frame at q."""
+        pin.forwardKinematics(self._pm, self._data, q)
+        return pin.updateFramePlacement(self._pm, self._data, self._fid).rotation.copy()
 
     def step(self, q: np.ndarray, rotation: np.ndarray, position: np.ndarray, iterations: int = 1) -> np.ndarray:
         """Joint positions reaching (rotation, position) from q; raises IKError when the
@@ -48,19 +58,20 @@ class DifferentialIK:
         for _ in range(iterations):
             pin.computeJointJacobians(pm, data, q)                        # the kinematics, once
             err = pin.log6(pin.updateFramePlacement(pm, data, fid).actInv(goal)).vector   # frame axes
-            if float(np.abs(err).max()) > self._max_error:
-                raise IKError(f"the commanded pose is {np.abs(err).max():.4f} m/rad from the last one: "
+            if max_abs(err) > self._max_error:
+                raise IKError(f"the commanded pose is {max_abs(err):.4f} m/rad from the last one: "
                               "too far for one control period")
             jac = pin.getFrameJacobian(pm, data, fid, pin.LOCAL)
             jjt = jac @ jac.T
-            jjt.flat[::7] += self._damping
+            jjt += self._damping_eye
             # J J^T + lambda I is symmetric positive definite: a Cholesky solve, called
             # straight in LAPACK (numpy's solve costs 4 us of wrapping for a 6 x 6)
             _, x, info = dposv(jjt, err)
             if info != 0:
                 raise IKError("the commanded pose is at a singularity of the arm")
             q += jac.T @ x
-        if ((q < self._lo) | (q > self._hi)).any():
+        values = q.tolist()
+        if any(map(operator.lt, values, self._lo_list)) or any(map(operator.gt, values, self._hi_list)):
             j = int(np.flatnonzero((q < self._lo) | (q > self._hi))[0])
             raise IKError(f"the commanded pose needs joint{j + 1} at {q[j]:.4f} rad, beyond its limits")
         return q

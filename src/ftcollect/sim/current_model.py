@@ -34,6 +34,7 @@ class MotorCurrentModel:
         # the update keeps each element's torque k_ij delta_ij (elements x joints), which
         # saturates at +-k_ij w_j: the bank's torque is then one sum
         self._bound = self._element_torque.T.copy()
+        self._neg_bound = -self._bound
         self._stiffness = d.hysteresis_stiffness.T.copy()
         self._torque = np.zeros_like(self._bound)
         self._q_prev = np.zeros(n)
@@ -73,7 +74,7 @@ class MotorCurrentModel:
         torque = self._torque                    # (m, n): element torques k_ij delta_ij
         torque += (q - self._q_prev) * self._stiffness
         np.minimum(torque, self._bound, out=torque)
-        np.maximum(torque, -self._bound, out=torque)
+        np.maximum(torque, self._neg_bound, out=torque)
         self._q_prev = q
         coulomb = d.coulomb + d.load_coefficient * np.abs(tau_servo)
         coulomb += d.stribeck * np.exp(qd * qd * self._neg_inv_vs2)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ftcollect.floats import max_abs
 from ftcollect.robots.params import FTSensorParams
 
 
@@ -42,7 +43,7 @@ class FTSensorModel:
     def read(self, ideal: np.ndarray, noise_counts: np.ndarray) -> np.ndarray:
         """ideal: (6,) N, Nm; noise_counts: (6,) from `noise_counts`. Returns the reading (6,)."""
         counts = np.rint(ideal * self._inv_lsb + noise_counts)
-        if np.abs(counts).max() > self._range_counts_min and (np.abs(counts) > self._range_counts).any():
+        if max_abs(counts) > self._range_counts_min and (np.abs(counts) > self._range_counts).any():
             self.saturated_samples += 1
             np.minimum(counts, self._range_counts, out=counts)
             np.maximum(counts, -self._range_counts, out=counts)

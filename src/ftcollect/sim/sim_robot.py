@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from ftcollect.errors import RobotStateError, SetpointError
+from ftcollect.floats import max_abs
 from ftcollect.robot import RobotState
 from ftcollect.robots.model import RobotModel
 from ftcollect.sim.constraint_sleep import ConstraintSleep
@@ -209,7 +210,7 @@ class SimRobot:
             raise SetpointError(f"setpoint must have shape {self._shape} in joint order "
                                 f"{', '.join(self.joint_names)}; got shape {q.shape}")
         slope = (q - self._q_cmd) * self._inv_period
-        speed = float(np.abs(slope).max())           # NaN fails the comparisons below
+        speed = max_abs(slope)                       # NaN fails the comparisons below
         if not speed <= self._min_velocity_limit:
             self._check_position(q, "setpoint")
             self._check_velocity(slope, "setpoint step")
@@ -223,7 +224,7 @@ class SimRobot:
             qd = np.asarray(velocity, dtype=float)
             if qd.shape != self._shape:
                 raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
-            if not np.abs(qd).max() <= self._min_velocity_limit:
+            if not max_abs(qd) <= self._min_velocity_limit:
                 if not np.all(np.isfinite(qd)):
                     raise SetpointError(f"feed-forward velocity must be {self._shape} finite values")
                 self._check_velocity(qd, "feed-forward velocity")
@@ -367,9 +368,8 @@ class SimRobot:
         wrench = None
         if self._ft is not None:
             wrench = self._ft.read(self._ideal_ft(self._m, d), noise[n:])
-        self._state = RobotState(stamp=d.time,
-                                 position=np.rint(q * self._inv_encoder_lsb) * self._encoder_lsb,
-                                 current=current, wrench=wrench)
+        # positional: a frozen dataclass's keyword call costs a third more
+        self._state = RobotState(d.time, np.rint(q * self._inv_encoder_lsb) * self._encoder_lsb, current, wrench)
 
     def _ideal_ft(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
         """Wrench the tool exerts on the sensor, in the sensor frame about its origin."""
