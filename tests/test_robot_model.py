@@ -157,3 +157,68 @@ def test_model_hash_tracks_the_scene(models):
     again = RobotModel.load(SCENES["sphere"])
     assert again.model_hash == models["sphere"].model_hash
     assert models["sphere"].model_hash != models["sphere_plate"].model_hash
+
+
+def _pin_on_plate(plate_contact: str, tilt_deg: float, uv: tuple[float, float], depth: float = 3e-4):
+    """Contacts (dist, pos) and the joint-space constraint force of the pin pressed `depth`
+    into the class-1 plate at `tilt_deg`, with the plate's contact against its box or plane."""
+    from ftcollect.collect.csds import Plane
+    from ftcollect.planners import ArmIK, get_class, load_ik_classes
+    c = get_class(load_ik_classes(None), 1)
+    model = RobotModel.load(c.scene("pin20", holes=False, plate_contact=plate_contact))
+    plane = Plane.of(c, 0.03)
+    tilt = math.radians(tilt_deg)
+    rot = plane.rotation @ pin.exp3(tilt * np.array([math.cos(0.7), math.sin(0.7), 0.0]))
+    tip = plane.point(np.array(uv)) + plane.normal * (model.tool.radius * math.sin(tilt) - depth)
+    q = ArmIK(model).solve(rot, tip, branch=c.branch, seed=np.asarray(c.nominal), refine=True).q
+    m = model.mj
+    d = mujoco.MjData(m)
+    d.qpos[:6] = q
+    mujoco.mj_forward(m, d)
+    contacts = sorted((d.contact[i].dist, tuple(d.contact[i].pos)) for i in range(d.ncon))
+    force = np.zeros(6)
+    normal = 0.0
+    for i in range(d.ncon):
+        mujoco.mj_contactForce(m, d, i, force)
+        normal += force[0]
+    # where it must be: the rim point deepest in the plate, and MuJoCo reports the middle
+    # of the overlap, depth / 2 above it
+    into, axis = plane.rotation[:, 2], rot[:, 2]
+    down = into - (into @ axis) * axis
+    lowest = tip + model.tool.radius * down / max(np.linalg.norm(down), 1e-300)   # (flat: no one point)
+    return contacts, d.qfrc_constraint[:6].copy(), normal, lowest - into * depth / 2
+
+
+@pytest.mark.parametrize("tilt_deg", [8.0, 10.0, 15.0])
+def test_the_plate_plane_gives_the_box_contact_for_a_tilted_pin_over_the_plate(tilt_deg):
+    # the csds contact: the pin's lowest rim point on the plate, one contact either way
+    # (the box's is MuJoCo's iterative convex test, to ~1e-7 m deep and ~5e-5 m along the
+    # rim here; the plane's is exact)
+    for uv in ((0.05, -0.03), (-0.09, 0.1)):
+        (box, f_box, _, where), (plane, f_plane, _, _) = (_pin_on_plate(k, tilt_deg, uv) for k in ("box", "plane"))
+        assert len(box) == len(plane) == 1
+        assert plane[0][0] == pytest.approx(-3e-4, abs=1e-12)
+        np.testing.assert_allclose(plane[0][1], where, atol=1e-9)
+        assert box[0][0] == pytest.approx(-3e-4, abs=1e-7)
+        np.testing.assert_allclose(box[0][1], where, atol=1e-4)
+        np.testing.assert_allclose(f_plane, f_box, rtol=5e-3, atol=5e-3)          # what it does (Nm)
+
+
+def test_the_plate_plane_carries_a_flat_pin_as_the_box_does():
+    # face down, both colliders support the face at points of its rim: the same total push
+    (box, _, n_box, _), (plane, _, n_plane, _) = (_pin_on_plate(k, 0.0, (0.05, -0.03)) for k in ("box", "plane"))
+    assert len(box) >= 3 and len(plane) >= 3
+    assert n_plane == pytest.approx(n_box, rel=0.05)
+
+
+def test_a_plate_plane_keeps_the_box_for_links_and_is_refused_beside_holes():
+    from ftcollect.planners import get_class, load_ik_classes
+    c = get_class(load_ik_classes(None), 1)
+    m = RobotModel.load(c.scene("pin20", holes=False, plate_contact="plane")).mj
+    pairs = {(m.geom(m.pair_geom1[i]).name, m.geom(m.pair_geom2[i]).name) for i in range(m.npair)}
+    assert ("tool_pin", "plate_top") in pairs and ("tool_pin", "plate") not in pairs
+    assert m.geom("plate").contype == 2 and m.geom("plate_top").contype == m.geom("plate_top").conaffinity == 0
+    with pytest.raises(RobotDescriptionError, match="holes"):
+        RobotModel.load(c.scene("pin20", plate_contact="plane"))
+    with pytest.raises(RobotDescriptionError, match="'box' or 'plane'"):
+        Plate(contact="sphere")

@@ -175,7 +175,10 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     cfg = config
     c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
     plane = Plane.of(c, cfg.plate_margin)
-    model, robot, operator = backend(c.scene(cfg.tool, holes=False), spec.seed, cfg.control_period)
+    # the pin stays over the plate (points plate_margin inside its edges): its contacts are
+    # computed against the plate's top plane (Plate.contact)
+    model, robot, operator = backend(c.scene(cfg.tool, holes=False, plate_contact="plane"), spec.seed,
+                                     cfg.control_period)
     operator.hands_off()
     dt = cfg.control_period
     checker = CollisionChecker(model)

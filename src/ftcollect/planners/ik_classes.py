@@ -11,11 +11,13 @@ branch, clear of singularities and collision-free, and that classify as the clas
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -47,11 +49,17 @@ class IKClass:
     plate: Plate | None
     holes: tuple[Hole, ...]
 
-    def scene(self, tool: ToolName | None = "sphere50", *, holes: bool = True) -> SceneConfig:
+    def scene(self, tool: ToolName | None = "sphere50", *, holes: bool = True,
+              plate_contact: Literal["box", "plane"] | None = None) -> SceneConfig:
         """The scene of this class: the tool, the table and the class's fixtures. Recipes
         that never go to the holes leave them out (`holes=False`): a hole with its lead-in
-        is ~50 geoms, which the simulator's collision guard would check every few periods."""
-        return SceneConfig(tool=tool, plate=self.plate, holes=self.holes if holes else ())
+        is ~50 geoms, which the simulator's collision guard would check every few periods.
+        `plate_contact`: see Plate.contact (a recipe whose tool stays over the plate); None
+        keeps the class file's."""
+        plate = self.plate
+        if plate is not None and plate_contact is not None and plate.contact != plate_contact:
+            plate = dataclasses.replace(plate, contact=plate_contact)
+        return SceneConfig(tool=tool, plate=plate, holes=self.holes if holes else ())
 
     def contains(self, position: np.ndarray, margin: float = 1e-9) -> bool:
         p = np.asarray(position)

@@ -71,12 +71,25 @@ class Table:
 
 @dataclass(frozen=True)
 class Plate:
-    """A steel contact plate. `pos` is the centre of its top face (m, base frame)."""
+    """A steel contact plate. `pos` is the centre of its top face (m, base frame).
+
+    `contact`: what the tool's contacts with it are computed against. "box": the plate's
+    box, as the planner and the robot's links see it. "plane": the plane of its top face,
+    for a tool that stays over the plate (csds): MuJoCo's analytic cylinder-plane contact
+    instead of the general convex test against a box (~1.5 us less per physics step for the
+    pin), the same contact wherever the tool is over the plate; a plane has no edges, so it
+    is refused in a scene with holes, where a pin goes below the plate's top beside it.
+    """
 
     pos: tuple[float, float, float] = (0.45, 0.0, 0.01)
     rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     size_xy: tuple[float, float] = (0.30, 0.30)
     thickness: float = 0.01
+    contact: Literal["box", "plane"] = "box"
+
+    def __post_init__(self) -> None:
+        if self.contact not in ("box", "plane"):
+            raise RobotDescriptionError(f"plate contact {self.contact!r}: use 'box' or 'plane'")
 
 
 @dataclass(frozen=True)
@@ -239,7 +252,18 @@ def compose_scene(config: SceneConfig, robot_file: str) -> tuple[str, list[tuple
         _fixture_geom(body, "plate", type="box", pos=_fmt(0, 0, -p.thickness / 2),
                       size=_fmt(p.size_xy[0] / 2, p.size_xy[1] / 2, p.thickness / 2),
                       rgba="0.6 0.62 0.66 1")
-        fixtures.append(("plate", "plate"))
+        if p.contact == "box":
+            fixtures.append(("plate", "plate"))
+        else:
+            if config.holes:
+                raise RobotDescriptionError(
+                    "a plate with contact = 'plane' in a scene with holes: a pin in a hole beside the "
+                    "plate would touch the plane's extension; use contact = 'box' there")
+            # the top face for the tool's pairs only (no dynamic contacts: the links and the
+            # planner keep the box); drawn by the box
+            ET.SubElement(body, "geom", name="plate_top", type="plane", contype="0", conaffinity="0",
+                          group="3", size=_fmt(p.size_xy[0] / 2, p.size_xy[1] / 2, 0.05), rgba="0 0 0 0")
+            fixtures.append(("plate_top", "plate"))
     for k, h in enumerate(config.holes):
         body = ET.SubElement(world, "body", name=f"hole{k}", pos=_fmt(*h.pos))
         r_in = h.diameter / 2
