@@ -35,3 +35,21 @@ def test_loop_records_and_stops_on_a_push_over_the_force_limit(sphere, tmp_path)
         counts = reader.get_summary().statistics.channel_message_counts
     assert len(events) == 1 and b"safety_stop" in events[0]
     assert max(counts.values()) == loop.frames
+
+
+def test_a_refused_setpoint_stops_the_loop_with_its_reason_and_a_complete_log(sphere, tmp_path):
+    robot = SimRobot(sphere)
+    path = tmp_path / "refused.mcap"
+    with robot, LogWriter(path, {}, sphere.joint_names, with_truth=True) as log:
+        q = robot.read_state().position
+        jump = q.copy()
+        jump[1] += 0.2                                    # 20 rad/s for one 10 ms period
+        loop = TickLoop(robot, None, log)
+        ran = loop.run([(q, np.zeros(6))] * 50 + [(jump, None)] + [(q, np.zeros(6))] * 50)
+        assert ran == 50 and loop.frames == 50
+        assert loop.stop is not None and loop.stop.startswith("setpoint refused: setpoint step for joint2")
+        assert np.abs(robot.read_state().position - q).max() < 1e-4      # held where it was
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        events = [m.data for _, _, m in reader.iter_messages(topics=["/events"])]
+    assert len(events) == 1 and b"setpoint_refused" in events[0] and b"velocity limit" in events[0]

@@ -15,6 +15,7 @@ import numpy as np
 
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.control.safety import SafetyMonitor
+from ftcollect.errors import SetpointError
 from ftcollect.robot import GroundTruth, Robot, RobotState
 
 
@@ -24,7 +25,8 @@ def stamp_ns(stamp: float) -> int:
 
 
 class TickLoop:
-    """Run setpoints on a robot; stop on the monitor's first reason (kept in `stop`)."""
+    """Run setpoints on a robot; stop on the monitor's first reason, or on a setpoint the
+    robot refuses (kept in `stop`)."""
 
     def __init__(self, robot: Robot, monitor: SafetyMonitor | None = None,
                  log: LogWriter | None = None, reference: np.ndarray | None = None) -> None:
@@ -59,7 +61,15 @@ class TickLoop:
             return 0
         ran = 0
         for q, qd in setpoints:
-            send(q, qd)
+            try:
+                send(q, qd)
+            except SetpointError as exc:
+                # the robot refuses it (beyond a joint's limits, too fast): it holds where it
+                # was, and the recipe stops here as on a safety stop, its log complete
+                self.stop = f"setpoint refused: {exc}"
+                if self.log is not None:
+                    self.log.event(stamp_ns(read().stamp), "setpoint_refused", reason=str(exc))
+                break
             step()
             ran += 1
             s = read()
