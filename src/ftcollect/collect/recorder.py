@@ -166,8 +166,8 @@ class LogWriter:
         self._block, self._views = self._blocks[key]
         self._times = self._block.times
         self._block_key = key
-        # the block ends with the frame that fills the open chunk: chunks end where they
-        # would with one message at a time
+        # the block ends with the frame that fills the open chunk: a block never spans two
+        # chunks, and a chunk ends after a whole frame
         assert self._writer is not None
         room = max(1, -(-self._writer.chunk_room // self._block.row_size))
         self._row_limit = min(self._block.capacity, room)
