@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import cast
+from typing import Any, cast
 
 import click
 import numpy as np
@@ -168,23 +168,31 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
         click.echo(f"  wrote {e.path} ({e.frames} frames)")
 
 
+def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any], **options: Any) -> None:
+    """A recipe's config from the options every recipe takes (`common`) and its own, run on
+    the simulator with a progress bar, and what it did printed."""
+    from ftcollect.collect.episodes import episode_specs
+    from ftcollect.sim.backend import sim_backend
+
+    c = common
+    period, total, per_episode = _frames(c["duration"], c["frames"], c["episode_s"], c["control_rate"])
+    config = config_type(ik_class=c["ik_class"], frames=total, seed=c["seed"], control_period=period,
+                         episode_frames=per_episode, tool=c["tool"], classes_file=c["classes_file"], **options)
+    workers, out_dir = c["workers"], c["out_dir"]
+    _collect(name, total, period, len(episode_specs(c["seed"], total, per_episode)), c["ik_class"], c["seed"],
+             workers, out_dir, lambda progress: collect(config, out_dir, sim_backend, workers=workers,
+                                                        progress=progress))
+
+
 @main.command("fsds")
 @_recipe_options("sphere50")
 @click.option("--no-pushes", is_flag=True, help="Free motion only, nobody touching the tool.")
-def fsds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
-         workers: int, control_rate: float, tool: str, classes_file: str | None, no_pushes: bool) -> None:
+def fsds(no_pushes: bool, **common: Any) -> None:
     """Free-space dataset: random poses of an IK class, planned and timed, with random
     pushes on the tool; one MCAP log per episode (simulated robot)."""
-    from ftcollect.collect.fsds import FsdsConfig, collect_fsds, episode_specs
-    from ftcollect.robots.scene import ToolName
-    from ftcollect.sim.backend import sim_backend
+    from ftcollect.collect.fsds import FsdsConfig, collect_fsds
 
-    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
-    config = FsdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
-                        episode_frames=per_episode, tool=cast(ToolName, tool), pushes=not no_pushes,
-                        classes_file=classes_file)
-    _collect("fsds", total, period, len(episode_specs(config)), ik_class, seed, workers, out_dir,
-             lambda progress: collect_fsds(config, out_dir, sim_backend, workers=workers, progress=progress))
+    _run_recipe("fsds", FsdsConfig, collect_fsds, common, pushes=not no_pushes)
 
 
 def _force_range(text: str) -> tuple[float, float]:
@@ -201,46 +209,25 @@ def _force_range(text: str) -> tuple[float, float]:
 @click.option("--force-range", default="4,30", show_default=True,
               help="Normal force reference range LOW,HIGH (N), re-drawn every --redraw.")
 @click.option("--redraw", "redraw_s", default="0.2s", show_default=True, help="Time between reference draws.")
-def csds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
-         workers: int, control_rate: float, tool: str, classes_file: str | None, hold_s: str,
-         force_range: str, redraw_s: str) -> None:
+def csds(hold_s: str, force_range: str, redraw_s: str, **common: Any) -> None:
     """Contact-sliding dataset: press on the class's plate under admittance control with a
     random normal-force reference, slide to the next point, lift off; one MCAP log per
     episode (simulated robot)."""
     from ftcollect.collect.csds import CsdsConfig, collect_csds
-    from ftcollect.collect.episodes import episode_specs
-    from ftcollect.robots.scene import ToolName
-    from ftcollect.sim.backend import sim_backend
 
-    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
-    config = CsdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
-                        episode_frames=per_episode, tool=cast(ToolName, tool), classes_file=classes_file,
-                        hold_s=_parse_duration(hold_s), force_range=_force_range(force_range),
-                        redraw_s=_parse_duration(redraw_s))
-    _collect("csds", total, period, len(episode_specs(seed, total, per_episode)), ik_class, seed, workers,
-             out_dir, lambda progress: collect_csds(config, out_dir, sim_backend, workers=workers,
-                                                    progress=progress))
+    _run_recipe("csds", CsdsConfig, collect_csds, common, hold_s=_parse_duration(hold_s),
+                force_range=_force_range(force_range), redraw_s=_parse_duration(redraw_s))
 
 
 @main.command("hgds")
 @_recipe_options("sphere50")
 @click.option("--orientation", is_flag=True, help="Comply in orientation too (the wrist turns with a twist).")
-def hgds(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
-         workers: int, control_rate: float, tool: str, classes_file: str | None, orientation: bool) -> None:
+def hgds(orientation: bool, **common: Any) -> None:
     """Hand-guiding dataset: the tool follows the operator's hand under admittance control,
     within the class box; one MCAP log per episode (simulated robot)."""
-    from ftcollect.collect.episodes import episode_specs
     from ftcollect.collect.hgds import HgdsConfig, collect_hgds
-    from ftcollect.robots.scene import ToolName
-    from ftcollect.sim.backend import sim_backend
 
-    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
-    config = HgdsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
-                        episode_frames=per_episode, tool=cast(ToolName, tool), classes_file=classes_file,
-                        orientation=orientation)
-    _collect("hgds", total, period, len(episode_specs(seed, total, per_episode)), ik_class, seed, workers,
-             out_dir, lambda progress: collect_hgds(config, out_dir, sim_backend, workers=workers,
-                                                    progress=progress))
+    _run_recipe("hgds", HgdsConfig, collect_hgds, common, orientation=orientation)
 
 
 @main.command("pids")
@@ -251,23 +238,13 @@ def hgds(ik_class: int, duration: str | None, frames: int | None, episode_s: str
               help="Largest start offset from the hole's axis (mm).")
 @click.option("--max-tilt", type=click.FloatRange(min=0.0, max=10.0), default=5.0, show_default=True,
               help="Largest start tilt (degrees).")
-def pids(ik_class: int, duration: str | None, frames: int | None, episode_s: str, seed: int, out_dir: str,
-         workers: int, control_rate: float, tool: str, classes_file: str | None, push: float, max_offset: float,
-         max_tilt: float) -> None:
+def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None:
     """Pin-insertion dataset: insertion trials at the class's holes from a random misalignment,
     under admittance control (descend, align, insert); one MCAP log per episode (simulated robot)."""
-    from ftcollect.collect.episodes import episode_specs
     from ftcollect.collect.pids import PidsConfig, collect_pids
-    from ftcollect.robots.scene import ToolName
-    from ftcollect.sim.backend import sim_backend
 
-    period, total, per_episode = _frames(duration, frames, episode_s, control_rate)
-    config = PidsConfig(ik_class=ik_class, frames=total, seed=seed, control_period=period,
-                        episode_frames=per_episode, tool=cast(ToolName, tool), classes_file=classes_file,
-                        push=push, max_offset=max_offset / 1000, max_tilt_deg=max_tilt)
-    _collect("pids", total, period, len(episode_specs(seed, total, per_episode)), ik_class, seed, workers,
-             out_dir, lambda progress: collect_pids(config, out_dir, sim_backend, workers=workers,
-                                                    progress=progress))
+    _run_recipe("pids", PidsConfig, collect_pids, common, push=push, max_offset=max_offset / 1000,
+                max_tilt_deg=max_tilt)
 
 
 @main.command("info")

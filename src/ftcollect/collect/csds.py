@@ -305,12 +305,8 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                          stop_reason=stop, wall_s=time.perf_counter() - begin, counts=counts)
 
 
-def _run_one(args: tuple[CsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
-    return run_episode(*args)
-
-
 def collect_csds(config: CsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     """Run all episodes (in `workers` processes) and return what they wrote."""
     check_run(config)
-    return collect(_run_one, "csds", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "csds", config, out_dir, backend, workers=workers, progress=progress)

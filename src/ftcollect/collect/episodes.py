@@ -163,16 +163,25 @@ def hold_still(loop: TickLoop, model: Any, q: np.ndarray, seconds: float, period
     return FTWrenchSource.tared(model.tool, np.array(readings), np.array(rotations))
 
 
-def collect(run_one: Callable[[Any], EpisodeResult], recipe: str, config: Any, out_dir: str | Path,
-            backend: Backend, *, workers: int = 1, progress: Callable[[EpisodeResult], None] | None = None
-            ) -> RunSummary:
+RunEpisode = Callable[[Any, EpisodeSpec, Path, Backend], EpisodeResult]
+
+
+def collect(run_episode: RunEpisode, recipe: str, config: Any, out_dir: str | Path, backend: Backend, *,
+            workers: int = 1, progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     """Check the output, then run every episode of `config` (a recipe config with seed,
-    frames and episode_frames) in `workers` processes."""
+    frames and episode_frames) with the recipe's `run_episode(config, spec, out_dir,
+    backend)`, a module-level function (worker processes receive it by name), in `workers`
+    processes."""
     out = Path(out_dir)
     specs = episode_specs(config.seed, config.frames, config.episode_frames)
     check_output(out, [log_path(out, recipe, config, s) for s in specs])
-    jobs = [(config, spec, out, backend) for spec in specs]
-    return run_episodes(jobs, run_one, config.control_period, workers=workers, progress=progress)
+    jobs = [(run_episode, config, spec, out, backend) for spec in specs]
+    return run_episodes(jobs, _run_job, config.control_period, workers=workers, progress=progress)
+
+
+def _run_job(job: tuple[RunEpisode, Any, EpisodeSpec, Path, Backend]) -> EpisodeResult:
+    run_episode, *args = job
+    return run_episode(*args)
 
 
 def move_planned(loop: TickLoop, planner: JointPlanner, goal: np.ndarray, limits: JointLimits, period: float,

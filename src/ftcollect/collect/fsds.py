@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, check_output,
-                                       hold_still, log_metadata, log_path, run_episodes)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
+                                       log_metadata, log_path)
 from ftcollect.collect.episodes import episode_specs as specs_of
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
@@ -53,15 +53,14 @@ def episode_path(out_dir: Path, config: FsdsConfig, spec: EpisodeSpec) -> Path:
     return log_path(out_dir, "fsds", config, spec)
 
 
-def check_run(config: FsdsConfig, out_dir: Path) -> None:
-    """Everything that can be known wrong before the robot moves: the class, its region,
-    the output directory, existing files."""
+def check_run(config: FsdsConfig) -> None:
+    """What can be known wrong before the robot moves: the class and its region (collect()
+    checks the output directory and the files)."""
     classes = load_ik_classes(config.classes_file)
     c = get_class(classes, config.ik_class)
     # the region must have reachable poses: one draw of the first episode's sampler says so
     model = RobotModel.load(c.scene(config.tool, holes=False))
     PoseSampler(c, classes, model, seed=episode_specs(config)[0].seed).sample()
-    check_output(out_dir, [episode_path(out_dir, config, spec) for spec in episode_specs(config)])
 
 
 def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
@@ -128,17 +127,11 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                          plan_failures=failures, stop_reason=stop, wall_s=time.perf_counter() - begin)
 
 
-def _run_one(args: tuple[FsdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
-    return run_episode(*args)
-
-
 FsdsSummary = RunSummary
 
 
 def collect_fsds(config: FsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     """Run all episodes (in `workers` processes) and return what they wrote."""
-    out = Path(out_dir)
-    check_run(config, out)
-    jobs = [(config, spec, out, backend) for spec in episode_specs(config)]
-    return run_episodes(jobs, _run_one, config.control_period, workers=workers, progress=progress)
+    check_run(config)
+    return collect(run_episode, "fsds", config, out_dir, backend, workers=workers, progress=progress)

@@ -101,11 +101,7 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                          stop_reason=stop, wall_s=time.perf_counter() - begin)
 
 
-def _run_one(args: tuple[HgdsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
-    return run_episode(*args)
-
-
 def collect_hgds(config: HgdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     get_class(load_ik_classes(config.classes_file), config.ik_class)
-    return collect(_run_one, "hgds", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "hgds", config, out_dir, backend, workers=workers, progress=progress)

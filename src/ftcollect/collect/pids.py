@@ -304,11 +304,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                          stop_reason=stop, wall_s=time.perf_counter() - begin, counts=counts)
 
 
-def _run_one(args: tuple[PidsConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
-    return run_episode(*args)
-
-
 def collect_pids(config: PidsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
     _class_with_holes(config)
-    return collect(_run_one, "pids", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "pids", config, out_dir, backend, workers=workers, progress=progress)
