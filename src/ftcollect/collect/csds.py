@@ -21,14 +21,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeError, RunSummary, collect,
-                                       hold_still, log_metadata, log_path, move_planned)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RecipeError,
+                                        RunSummary, collect, hold_still, log_metadata, log_path, move_planned)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
@@ -44,12 +44,7 @@ FREE = (False,) * 6
 
 
 @dataclass(frozen=True)
-class CsdsConfig:
-    ik_class: int = 1
-    frames: int = 6000                 # recorded frames in all
-    episode_frames: int = 6000         # per episode (one log), 60 s at 100 Hz
-    seed: int = 0
-    control_period: float = 0.010      # s
+class CsdsConfig(RecipeConfig):
     tool: ToolName = "pin20"
     force_range: tuple[float, float] = (4.0, 30.0)     # N, the normal reference
     redraw_s: float = 0.2              # s between reference draws
@@ -67,8 +62,6 @@ class CsdsConfig:
     still_s: float = 1.0               # recorded hands-off hold at the start: the F/T tare
     gains: AdmittanceGains = AdmittanceGains()
     contact_ceiling: float = 80.0      # N: the safety monitor stops beyond this F/T magnitude
-    classes_file: str | None = None
-    safety: SafetyLimits = field(default_factory=SafetyLimits)
 
     def __post_init__(self) -> None:
         lo, hi = self.force_range

@@ -18,9 +18,11 @@ import numpy as np
 
 from ftcollect.collect.recorder import LogError
 from ftcollect.collect.runner import TickLoop, stamp_ns
+from ftcollect.control.safety import SafetyLimits
 from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.errors import FtcollectError
 from ftcollect.planners import JointLimits, JointPlanner, PlanningError, time_parametrize
+from ftcollect.robots.scene import ToolName
 
 Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
 
@@ -73,6 +75,21 @@ def check_output(out_dir: Path, paths: Sequence[Path]) -> None:
     for p in paths:
         if p.exists() or p.with_name(p.name + ".active").exists():
             raise LogError(f"{p} exists; logs are never overwritten: choose another --out or --seed")
+
+
+@dataclass(frozen=True)
+class RecipeConfig:
+    """What every recipe's config holds (and every recipe command's options set); each
+    recipe's config adds its own fields and its tool's default."""
+
+    ik_class: int = 1
+    frames: int = 6000                 # recorded frames in all, over all episodes
+    episode_frames: int = 6000         # frames per episode (one log each), 60 s at 100 Hz
+    seed: int = 0
+    control_period: float = 0.010      # s
+    tool: ToolName = "sphere50"
+    classes_file: str | None = None    # the IK class file; None: the robot's
+    safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
 @dataclass(frozen=True)

@@ -11,38 +11,29 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
-                                       log_metadata, log_path)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RunSummary, collect,
+                                        hold_still, log_metadata, log_path)
 from ftcollect.collect.episodes import episode_specs as specs_of
 from ftcollect.collect.recorder import LogWriter
-from ftcollect.control.safety import SafetyLimits, SafetyMonitor
+from ftcollect.control.safety import SafetyMonitor
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
                                 PlanningError, PoseSampler, get_class, load_ik_classes,
                                 time_parametrize)
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.robot import GroundTruth
 from ftcollect.robots.model import RobotModel
-from ftcollect.robots.scene import ToolName
 
 
 @dataclass(frozen=True)
-class FsdsConfig:
-    ik_class: int = 1
-    frames: int = 6000                 # recorded frames in all, over all episodes
-    episode_frames: int = 6000         # frames per episode (one log each), 60 s at 100 Hz
-    seed: int = 0
-    control_period: float = 0.010      # s
-    tool: ToolName = "sphere50"
+class FsdsConfig(RecipeConfig):
     speed_fraction: float = 0.1        # of the robot's velocity/acceleration limits
     pushes: bool = True
     still_seconds: float = 1.0         # recorded hands-off hold at the start: the F/T tare
-    classes_file: str | None = None
-    safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
 def episode_specs(config: FsdsConfig) -> list[EpisodeSpec]:

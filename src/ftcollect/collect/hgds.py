@@ -13,21 +13,20 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RunSummary, collect, hold_still,
-                                       log_metadata, log_path)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RunSummary, collect,
+                                        hold_still, log_metadata, log_path)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
-from ftcollect.control.safety import SafetyLimits, SafetyMonitor
+from ftcollect.control.safety import SafetyMonitor
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner, PlanningError,
                                 get_class, load_ik_classes, time_parametrize)
 from ftcollect.robot import GroundTruth
-from ftcollect.robots.scene import ToolName
 
 # a light hand moves the tool: 10 N -> 4 cm/s, at most 5 cm/s; the wrist turns at 2 Nm -> 0.5 rad/s
 GUIDING = AdmittanceGains(mass=(2.0,) * 3 + (0.02,) * 3, damping=(250.0,) * 3 + (4.0,) * 3,
@@ -35,18 +34,10 @@ GUIDING = AdmittanceGains(mass=(2.0,) * 3 + (0.02,) * 3, damping=(250.0,) * 3 + 
 
 
 @dataclass(frozen=True)
-class HgdsConfig:
-    ik_class: int = 1
-    frames: int = 6000
-    episode_frames: int = 6000
-    seed: int = 0
-    control_period: float = 0.010
-    tool: ToolName = "sphere50"
+class HgdsConfig(RecipeConfig):
     orientation: bool = False          # comply in orientation too (a twisting hand turns the wrist)
     gains: AdmittanceGains = GUIDING
     still_s: float = 1.0
-    classes_file: str | None = None
-    safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
 def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:

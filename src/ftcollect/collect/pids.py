@@ -30,19 +30,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeError, RunSummary, collect,
-                                       hold_still, log_metadata, log_path, move_planned)
+from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RecipeError,
+                                        RunSummary, collect, hold_still, log_metadata, log_path, move_planned)
 from ftcollect.collect.recorder import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
-from ftcollect.control.safety import SafetyLimits, SafetyMonitor
+from ftcollect.control.safety import SafetyMonitor
 from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, IKError, JointLimits, JointPlanner,
                                 get_class, load_ik_classes)
 from ftcollect.robot import GroundTruth
@@ -72,12 +72,7 @@ REBASE = 10              # periods: in the bore the push follows the pin's axis 
 
 
 @dataclass(frozen=True)
-class PidsConfig:
-    ik_class: int = 1
-    frames: int = 6000
-    episode_frames: int = 6000
-    seed: int = 0
-    control_period: float = 0.010
+class PidsConfig(RecipeConfig):
     tool: ToolName = "pin20"
     push: float = 5.0                  # N along the pin: the reference
     start_height: float = 0.003        # m above the rim
@@ -95,8 +90,6 @@ class PidsConfig:
     insert: AdmittanceGains = INSERT
     speed_fraction: float = 0.1
     still_s: float = 1.0
-    classes_file: str | None = None
-    safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
 def _class_with_holes(config: PidsConfig) -> IKClass:
