@@ -24,7 +24,7 @@ from ftcollect.collect.fsds import EpisodeSpec, FsdsConfig, collect_fsds, run_ep
 from ftcollect.collect.recorder import Frame, LogWriter, recover
 from ftcollect.errors import FtcollectError
 from ftcollect.planners import IKClassError
-from ftcollect.schemas import TOPICS, typestore
+from ftcollect.schemas import typestore
 from ftcollect.sim.backend import sim_backend
 
 TOPICS_WRITTEN = {"/joint_states", "/ft_sensor/wrench", "/joint_command", "/sim/external_wrench", "/events"}

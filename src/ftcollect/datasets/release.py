@@ -41,8 +41,7 @@ from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
 from ftcollect.robots.tool import ToolInfo
-from ftcollect.schemas.frames import (CURRENT, FLOAT_COLUMNS, FRAME_FORMAT_VERSION, Q, QD, QDD, SCHEMA,
-                                      TRUE_WRENCH, WRENCH)
+from ftcollect.schemas.frames import FLOAT_COLUMNS, FRAME_FORMAT_VERSION, Q, QD, SCHEMA, TRUE_WRENCH
 
 SPLITS = ("train", "validation", "test")
 _SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
@@ -299,7 +298,7 @@ def _stats(parts: list[tuple]) -> dict:
 def _card(name: str, version: str, configs: dict[str, dict[str, int]]) -> str:
     lines = ["---", f"pretty_name: {name}", "license: other", "task_categories:", "- robotics",
              "tags:", "- robotics", "- force-torque", "- sensorless-force-estimation", "- ftcollect",
-             f"size_categories:", f"- {_size_category(sum(sum(s.values()) for s in configs.values()))}",
+             "size_categories:", f"- {_size_category(sum(sum(s.values()) for s in configs.values()))}",
              "configs:"]
     for k, (config, splits) in enumerate(sorted(configs.items())):
         lines.append(f"- config_name: {config}")

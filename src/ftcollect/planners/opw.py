@@ -150,7 +150,7 @@ class OPWKinematics:
         t = self._theta(q)
         # the arm plane: r along theta1's direction, z up; shoulder S, elbow E, wrist W
         psi = t[1] + t[2] + self._psi3
-        sr, sz = p.a1, p.c1
+        sr = p.a1
         er, ez = p.c2 * math.sin(t[1]), p.c2 * math.cos(t[1])             # E - S
         dr = er + self._k * math.sin(psi)                                  # W - S
         dz = ez + self._k * math.cos(psi)
