@@ -18,7 +18,7 @@ import numpy as np
 from ftcollect.collect.csds import CsdsConfig, Plane, collect_csds
 from ftcollect.collect.hgds import HgdsConfig, collect_hgds
 from ftcollect.collect.pids import PidsConfig, collect_pids
-from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.logfile import read_log
 from ftcollect.planners import get_class, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.sim.backend import sim_backend

@@ -16,7 +16,7 @@ from multiprocessing import Pool
 from pathlib import Path
 
 from ftcollect.collect.pids import PidsConfig, collect_pids
-from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.logfile import read_log
 from ftcollect.sim.backend import sim_backend
 
 

@@ -23,7 +23,7 @@ FORBIDDEN = {
     "control": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
     "schemas": {"sim", "collect", "planners", "control", "cli", "click", "torch"},
     "datasets": {"sim", "collect", "control", "train", "cli", "click", "torch"},
-    "mcapfile": {"sim", "collect", "datasets", "planners", "cli", "click", "torch"},
+    "logfile": {"sim", "collect", "datasets", "planners", "control", "train", "cli", "click", "torch"},
     "train": {"sim", "collect", "control", "planners", "cli", "click"},
     "estimators": {"sim", "collect", "control", "planners", "train", "cli", "click"},
 }

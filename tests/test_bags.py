@@ -125,6 +125,10 @@ def test_bag_errors_name_what_to_pass(bags, tmp_path):
     with pytest.raises(MappingError, match="joint names .* do not match"):
         read_bag(ros2, TopicMapping(joint_states="/robot/joints", wrench="/ati/wrench",
                                     joint_names=("a", "b", "c", "d", "e", "f")))
+    with pytest.raises(MappingError, match=r"wrench = '/robot/joints' in ros2_bag carries sensor_msgs/msg/JointState"):
+        read_bag(ros2, TopicMapping(joint_states="/robot/joints", wrench="/robot/joints"))
+    with pytest.raises(MappingError, match="current_field = 'torque'.*its fields: .*effort"):
+        read_bag(ros2, TopicMapping(joint_states="/robot/joints", wrench="/ati/wrench", current_field="torque"))
     with pytest.raises(MappingError, match="unknown mapping keys"):
         TopicMapping.from_dict({"joint_state": "/x"})
     result = CliRunner().invoke(main, ["convert", str(ros2), "--name", "x", "--version", "0.1.0",

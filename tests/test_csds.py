@@ -14,7 +14,8 @@ from ftcollect.collect.csds import CsdsConfig, Plane
 from ftcollect.collect.episodes import RecipeError
 from ftcollect.control.admittance import Admittance, AdmittanceGains, ForceController
 from ftcollect.control.wrench import FTWrenchSource
-from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.logfile import read_log
+from ftcollect.errors import ControlError
 from ftcollect.planners import get_class, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.sim import GuidingHand, SimRobot
@@ -139,7 +140,7 @@ def test_admittance_moves_at_error_over_damping_within_its_limits():
     for _ in range(400):
         x = a.update(np.array([0.0, 0, 100.0, 0, 0, 0]))
     assert np.linalg.norm(x[:3]) <= 0.05 + 1e-12
-    with pytest.raises(ValueError):
+    with pytest.raises(ControlError, match="damping"):
         AdmittanceGains(damping=(0.0,) * 6)
 
 

@@ -21,7 +21,7 @@ from rosbags.highlevel import AnyReader
 
 from ftcollect.cli import main
 from ftcollect.collect.fsds import EpisodeSpec, FsdsConfig, collect_fsds, run_episode
-from ftcollect.collect.recorder import Frame, LogWriter, recover
+from ftcollect.logfile import Frame, LogWriter, recover
 from ftcollect.errors import FtcollectError
 from ftcollect.planners import IKClassError
 from ftcollect.schemas import typestore
@@ -100,7 +100,7 @@ def test_recorded_values_round_trip_bit_exactly(tmp_path):
 
 
 def test_fixed_layout_packing_equals_rosbags_serialization():
-    from ftcollect.collect.recorder import _layouts
+    from ftcollect.logfile.format import layouts as _layouts
 
     store = typestore()
     L = _layouts(tuple(f"joint{i}" for i in range(1, 7)), "ft_frame")

@@ -9,7 +9,7 @@ from ftcollect.cli import main
 from ftcollect.collect.hgds import GUIDING
 from ftcollect.control.admittance import ForceController
 from ftcollect.control.wrench import FTWrenchSource
-from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.logfile import read_log
 from ftcollect.planners import ArmIK, get_class, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.sim import GuidingHand, SimRobot

@@ -7,7 +7,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from ftcollect.cli import main
-from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.logfile import read_log
 from ftcollect.robots.scene import data_path
 
 

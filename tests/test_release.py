@@ -12,7 +12,7 @@ from click.testing import CliRunner
 
 from ftcollect.cli import main
 from ftcollect.collect.fsds import FsdsConfig, collect_fsds
-from ftcollect.datasets.mcap_logs import read_log
+from ftcollect.logfile import read_log
 from ftcollect.datasets.release import ReleaseError, assign_splits, convert
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.robots import RobotModel, SceneConfig
@@ -162,7 +162,7 @@ def test_a_log_cut_short_is_salvaged_with_a_warning_and_counted(tmp_path):
 
 
 def test_unsorted_duplicated_and_nan_samples_are_repaired_or_dropped_and_counted(tmp_path, logs):
-    from ftcollect.collect.recorder import LogWriter
+    from ftcollect.logfile import LogWriter
 
     names = tuple(f"joint{i}" for i in range(1, 7))
     path = tmp_path / "messy.mcap"

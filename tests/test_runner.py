@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from mcap.reader import make_reader
 
-from ftcollect.collect.recorder import LogWriter
+from ftcollect.logfile import LogWriter
 from ftcollect.collect.runner import TickLoop
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
 from ftcollect.sim import GuidingHand, SimRobot

@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ftcollect.errors import RobotStateError, SetpointError
+from ftcollect.errors import RobotStateError, SetpointError, SimulationError
 from ftcollect.planners import solve_ik_path
 from ftcollect.robot import Robot
 from ftcollect.robots import RobotModel
@@ -227,7 +227,7 @@ def test_control_period(sphere, period):
 
 
 def test_control_period_must_be_whole_physics_steps(sphere):
-    with pytest.raises(SetpointError, match="whole number"):
+    with pytest.raises(SimulationError, match="whole number"):
         SimRobot(sphere, control_period=0.0075)
 
 

@@ -251,7 +251,7 @@ def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None
 @click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 def info(files: tuple[str, ...]) -> None:
     """Summarise MCAP logs: topics, message counts, duration, ftcollect metadata."""
-    from ftcollect.collect.inspect import summarize
+    from ftcollect.logfile import summarize
 
     for path in files:
         click.echo(summarize(path))
@@ -263,7 +263,7 @@ def info(files: tuple[str, ...]) -> None:
               help="Where to write the salvaged log (default: the name without .active).")
 def recover_cmd(file: str, output: str | None) -> None:
     """Salvage a truncated log (every complete chunk) into a valid MCAP."""
-    from ftcollect.mcapfile import recover
+    from ftcollect.logfile import recover
 
     r = recover(file, output)
     if r.complete:
@@ -419,9 +419,11 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
     from ftcollect.train.models import ModelConfig
     from ftcollect.train.trainer import TrainConfig, train
 
+    from ftcollect.errors import ModelConfigError
+
     try:
         model = ModelConfig.of(kind, hidden, window, degree)
-    except ValueError as exc:
+    except ModelConfigError as exc:
         raise click.BadParameter(str(exc)) from exc
     stride = stride or (1 if kind in ("mlp", "linear") else 10)
     config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device, stride)

@@ -1,10 +1,15 @@
-"""The root of every error ftcollect raises. Each message says what to do about it."""
+"""Every error ftcollect raises, by area. Each message says what to do about it.
+
+The command line turns any FtcollectError into a one-line message and exit status 1, so a
+user never sees a traceback for something they can fix; anything else is a bug.
+"""
 
 
 class FtcollectError(Exception):
     """Base class of all ftcollect errors."""
 
 
+# -- robot descriptions, the robot and the simulator -------------------------------------
 class RobotDescriptionError(FtcollectError):
     """A robot description, tool or scene configuration is missing or inconsistent."""
 
@@ -15,3 +20,85 @@ class SetpointError(FtcollectError):
 
 class RobotStateError(FtcollectError):
     """The robot was used in a state that does not allow it (not connected, closed, ...)."""
+
+
+class SimulationError(FtcollectError):
+    """The simulator cannot run as configured (control period, simulated hands)."""
+
+
+# -- planning ------------------------------------------------------------------------------
+class IKError(FtcollectError):
+    """No inverse-kinematics solution: out of reach, beyond the limits, near a singularity."""
+
+
+class IKClassError(FtcollectError):
+    """An IK class file is malformed, or a class id is unknown."""
+
+
+class PlanningError(FtcollectError):
+    """No collision-free path was found (start or goal invalid, or the time limit ran out)."""
+
+
+class TimingError(FtcollectError):
+    """A path cannot be time-parametrized as asked (limits, fractions, period)."""
+
+
+# -- control and collection ----------------------------------------------------------------
+class ControlError(FtcollectError):
+    """A force controller is configured or used in a way it cannot work (gains, wrench source)."""
+
+
+class RecipeError(FtcollectError):
+    """A recipe cannot run as configured."""
+
+
+# -- logs ------------------------------------------------------------------------------------
+class LogError(FtcollectError):
+    """A log cannot be written or read as an ftcollect log (missing, damaged, foreign, or of
+    a log schema this version does not read)."""
+
+
+class TruncatedLogError(LogError):
+    """A log was cut short (a crash, a kill): it has no summary; `ftcollect recover` salvages it."""
+
+
+class RecoveryError(LogError):
+    """A log cut short cannot be recovered."""
+
+
+# -- datasets --------------------------------------------------------------------------------
+class MappingError(FtcollectError):
+    """A topic mapping does not fit the bag."""
+
+
+class SignalError(FtcollectError):
+    """Derived signals cannot be computed as asked (a filter cut-off at or above Nyquist)."""
+
+
+class ReleaseError(FtcollectError):
+    """A release cannot be written or read."""
+
+
+# -- training and estimators -----------------------------------------------------------------
+class DataError(FtcollectError):
+    """A release, config or split cannot feed training as asked."""
+
+
+class ModelConfigError(FtcollectError):
+    """A model description is inconsistent (kind, sizes, window)."""
+
+
+class TrainError(FtcollectError):
+    """Training or evaluation cannot run as asked."""
+
+
+class CheckpointError(FtcollectError):
+    """A run directory is not a usable checkpoint, or does not fit the data it is given."""
+
+
+class ExportError(FtcollectError):
+    """A model cannot be exported as asked."""
+
+
+class EstimatorError(FtcollectError):
+    """An exported estimator cannot be loaded or run."""

@@ -16,19 +16,16 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from ftcollect.collect.recorder import LogError
+from ftcollect.errors import LogError
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.safety import SafetyLimits
 from ftcollect.control.wrench import FTWrenchSource
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import FtcollectError, RecipeError
 from ftcollect.planners import JointLimits, JointPlanner, PlanningError, time_parametrize
 from ftcollect.robots.scene import ToolName
 
 Backend = Callable[..., tuple[Any, Any, Any]]    # (scene, seed, control_period) -> (model, robot, operator)
 
-
-class RecipeError(FtcollectError):
-    """A recipe cannot run as configured."""
 
 
 @dataclass(frozen=True)

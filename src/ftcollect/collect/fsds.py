@@ -19,7 +19,7 @@ import numpy as np
 from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RunSummary, collect,
                                         hold_still, log_metadata, log_path)
 from ftcollect.collect.episodes import episode_specs as specs_of
-from ftcollect.collect.recorder import LogWriter
+from ftcollect.logfile import LogWriter
 from ftcollect.control.safety import SafetyMonitor
 from ftcollect.planners import (ArmIK, CollisionChecker, IKError, JointLimits, JointPlanner,
                                 PlanningError, PoseSampler, get_class, load_ik_classes,

@@ -20,7 +20,7 @@ import numpy as np
 
 from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RunSummary, collect,
                                         hold_still, log_metadata, log_path)
-from ftcollect.collect.recorder import LogWriter
+from ftcollect.logfile import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyMonitor

@@ -39,7 +39,7 @@ import pinocchio as pin
 
 from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RecipeError,
                                         RunSummary, collect, hold_still, log_metadata, log_path, move_planned)
-from ftcollect.collect.recorder import LogWriter
+from ftcollect.logfile import LogWriter
 from ftcollect.collect.runner import TickLoop, stamp_ns
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyMonitor

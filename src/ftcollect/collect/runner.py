@@ -13,7 +13,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from ftcollect.collect.recorder import LogWriter
+from ftcollect.logfile import LogWriter
 from ftcollect.control.safety import SafetyMonitor
 from ftcollect.errors import SetpointError
 from ftcollect.robot import GroundTruth, Robot, RobotState

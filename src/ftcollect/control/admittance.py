@@ -29,6 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from ftcollect.control.wrench import WrenchSource
+from ftcollect.errors import ControlError
 from ftcollect.planners.diff_ik import DifferentialIK
 from ftcollect.robot import RobotState
 from ftcollect.robots.model import RobotModel
@@ -50,7 +51,8 @@ class AdmittanceGains:
 
     def __post_init__(self) -> None:
         if min(self.mass) <= 0 or min(self.damping) <= 0 or min(self.stiffness) < 0:
-            raise ValueError("admittance masses and damping must be > 0, stiffness >= 0")
+            raise ControlError(f"admittance masses and damping must be > 0 and stiffness >= 0 on every axis; "
+                               f"got mass {self.mass}, damping {self.damping}, stiffness {self.stiffness}")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -172,7 +174,7 @@ class ForceController:
         pushed along its own axis, not along the axis it started with); with springs, they
         pull toward the new pose from then on."""
         if self.pose_cmd is None:
-            raise RuntimeError("rebase() before the first command")
+            raise ControlError("rebase() before the first command(): there is no commanded pose to rebase on")
         self.admittance.x[:] = 0.0
         r, p = self.pose_cmd
         # re-orthonormalized: rebased every few periods, products of rotations would drift

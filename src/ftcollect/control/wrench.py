@@ -10,6 +10,8 @@ from typing import Protocol
 
 import numpy as np
 
+from ftcollect.errors import ControlError
+
 from ftcollect.robot import RobotState
 from ftcollect.robots.tool import GRAVITY, ToolInfo
 
@@ -38,6 +40,6 @@ class FTWrenchSource:
 
     def wrench(self, state: RobotState, rotation: np.ndarray) -> np.ndarray:
         if state.wrench is None:
-            raise ValueError("this robot reports no F/T reading: mount the sensor, or control "
+            raise ControlError("this robot reports no F/T reading: mount the sensor, or control "
                              "from an estimator (ftcollect.estimators.EstimatorWrenchSource)")
         return state.wrench - self._weight @ (self._gravity @ rotation) - self.bias

@@ -37,12 +37,9 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import MappingError
 from ftcollect.schemas import typestore
 
-
-class MappingError(FtcollectError):
-    """A topic mapping does not fit the bag."""
 
 
 @dataclass(frozen=True)
@@ -147,6 +144,7 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
             if need not in topics:
                 raise MappingError(f"topic {need} not in {p.name}; topics: {', '.join(sorted(topics))}; "
                                    "pass the right one in the mapping (joint_states / wrench / current_topic)")
+        _check_types(topics, mapping, p)
         names = mapping.joint_names
         js_t, js_q, js_i = [], [], []
         cur_t, cur_v = [], []
@@ -193,6 +191,27 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
     w_t, w = clean_stream("wrench", np.array(ft_t), np.array(ft_v) * scale, dropped, repaired)
     segments = _resample([(q_t, q), (i_t, i), (w_t, w)], mapping, dropped)
     return BagData(path=p, segments=segments, dropped=dropped, repaired=repaired)
+
+
+# what the mapped topics must carry: (mapping key, message types read)
+_TYPES = {"joint_states": ("sensor_msgs/msg/JointState",), "wrench": ("geometry_msgs/msg/WrenchStamped",)}
+
+
+def _check_types(topics: dict[str, Any], mapping: TopicMapping, path: Path) -> None:
+    """Each mapped topic has a message type the reader knows how to read, and the current
+    field exists on its type."""
+    for key, types in _TYPES.items():
+        topic = getattr(mapping, key)
+        have = topics[topic].msgtype
+        if have not in types:
+            raise MappingError(f"{key} = {topic!r} in {path.name} carries {have}, not {' or '.join(types)}; "
+                               f"map {key} to a topic of that type")
+    source = mapping.current_topic or mapping.joint_states
+    msgtype = topics[source].msgtype
+    fields = {f for f, *_ in typestore().fielddefs[msgtype][1]} if msgtype in typestore().fielddefs else set()
+    if fields and mapping.current_field not in fields:
+        raise MappingError(f"current_field = {mapping.current_field!r}: {source} ({msgtype}) has no such field; "
+                           f"its fields: {', '.join(sorted(fields))}")
 
 
 def _spans(t: np.ndarray, max_gap: float) -> list[tuple[float, float]]:

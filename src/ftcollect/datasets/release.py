@@ -33,9 +33,9 @@ import pyarrow.parquet as pq
 
 from ftcollect import __version__
 from ftcollect.datasets.bags import TopicMapping, clean_stream, read_bag
-from ftcollect.datasets.mcap_logs import LogData, ReadError, read_log
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import LogError, ReleaseError, TruncatedLogError
+from ftcollect.logfile import LogData, is_ftcollect_log, read_log
 from ftcollect.planners.ik import ArmIK
 from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
@@ -46,9 +46,6 @@ from ftcollect.schemas.frames import FLOAT_COLUMNS, FRAME_FORMAT_VERSION, Q, QD,
 SPLITS = ("train", "validation", "test")
 _SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
 
-
-class ReleaseError(FtcollectError):
-    """A release cannot be written or read."""
 
 
 @dataclass(frozen=True)
@@ -106,7 +103,7 @@ def _salvage(path: Path, dropped: dict[str, int]) -> Path:
     """A cut-short log (crash): its complete chunks, recovered into a temporary file."""
     import tempfile
 
-    from ftcollect.mcapfile import recover
+    from ftcollect.logfile import recover
 
     fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ftcollect_salvage_")
     os.close(fd)
@@ -126,13 +123,11 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     repaired: dict[str, int] = defaultdict(int)
     try:
         log = read_log(path)
-    except ReadError:
-        if path.suffix not in (".mcap", ".active") and not path.name.endswith(".mcap.active"):
-            raise
+    except TruncatedLogError:
         salvaged = _salvage(path, dropped)
         try:
             log = read_log(salvaged)
-        except ReadError as exc:
+        except LogError as exc:
             raise ReleaseError(f"{path} was cut short before its first complete chunk: nothing in it "
                                "to convert; leave it out") from exc
         finally:
@@ -349,23 +344,6 @@ def _size_category(n: int) -> str:
     return "10M<n<100M"
 
 
-def _is_ftcollect_log(path: Path) -> bool:
-    """An ftcollect log (its MCAP header names ftcollect as the writing library), not a bag."""
-    if path.name.endswith(".mcap.active"):
-        return True                      # ours, cut short by a crash: salvaged when read
-    if path.suffix != ".mcap" or not path.is_file():
-        return False
-    with open(path, "rb") as f:
-        head = f.read(256)
-    # magic (8), header record: opcode (1), length (8), profile (u32 + bytes), library (u32 + bytes)
-    if len(head) < 21 or head[8] != 0x01:
-        return True                      # not a readable MCAP: read_log says what to do
-    n = int.from_bytes(head[17:21], "little")
-    start = 21 + n
-    m = int.from_bytes(head[start:start + 4], "little")
-    return head[start + 4:start + 4 + m].startswith(b"ftcollect")
-
-
 def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
             options: ConvertOptions = ConvertOptions(), *, mapping: TopicMapping | None = None) -> ReleaseSummary:
     """Convert ftcollect logs (files or directories of *.mcap) and, with a topic mapping,
@@ -381,10 +359,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
             bags.append(item)                                  # a rosbag2 directory
         elif item.is_dir():
             found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.mcap.active")) + sorted(item.glob("*.bag"))
-            files += [f for f in found if _is_ftcollect_log(f)]
-            bags += [f for f in found if not _is_ftcollect_log(f)]
+            files += [f for f in found if is_ftcollect_log(f)]
+            bags += [f for f in found if not is_ftcollect_log(f)]
         elif item.is_file():
-            (files if _is_ftcollect_log(item) else bags).append(item)
+            (files if is_ftcollect_log(item) else bags).append(item)
         else:
             raise ReleaseError(f"input {item} does not exist")
     if not files and not bags:

@@ -15,6 +15,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.signal import butter, sosfilt, sosfilt_zi, sosfiltfilt
 
+from ftcollect.errors import SignalError
+
 
 @dataclass(frozen=True)
 class DerivativeFilter:
@@ -31,8 +33,8 @@ class Differentiator:
 
     def __init__(self, dt: float, dof: int, config: DerivativeFilter = DerivativeFilter()) -> None:
         if not 0.0 < config.cutoff < 0.5 / dt:
-            raise ValueError(f"cutoff {config.cutoff} Hz must be between 0 and the Nyquist "
-                             f"frequency {0.5 / dt:g} Hz")
+            raise SignalError(f"cutoff {config.cutoff} Hz must be between 0 and the Nyquist frequency "
+                              f"{0.5 / dt:g} Hz of the {dt * 1e3:g} ms frames; pass a lower --cutoff")
         self.dt = dt
         self.config = config
         self._sos = butter(config.order, config.cutoff, btype="low", fs=1.0 / dt, output="sos")
@@ -64,7 +66,7 @@ class Differentiator:
     def step(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One new sample (dof,) -> (q̇, q̈) for it; causal only."""
         if not self.config.causal:
-            raise ValueError("a zero-phase filter needs the whole recording; use batch()")
+            raise SignalError("a zero-phase filter needs the whole recording; use batch()")
         q = np.asarray(q, dtype=float)
         v_raw = np.zeros(self._dof) if self._prev_q is None else (q - self._prev_q) / self.dt
         self._prev_q = q

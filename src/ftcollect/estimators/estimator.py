@@ -19,11 +19,8 @@ from typing import Any
 import numpy as np
 
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import EstimatorError
 
-
-class EstimatorError(FtcollectError):
-    """An exported estimator cannot be loaded or fed as asked."""
 
 
 class Estimator:

@@ -22,18 +22,14 @@ from typing import Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import IKClassError, RobotDescriptionError
 from ftcollect.planners.collision import CollisionChecker
 from ftcollect.planners.ik import ArmIK
 from ftcollect.planners.numeric_ik import IKError
 from ftcollect.planners.opw import Branch
 from ftcollect.robots.model import RobotModel
-from ftcollect.errors import RobotDescriptionError
 from ftcollect.robots.scene import Hole, Plate, SceneConfig, ToolName, data_path, fixture_from_dict
 
-
-class IKClassError(FtcollectError):
-    """An IK class file is malformed, or a class id is unknown."""
 
 
 @dataclass(frozen=True)
@@ -96,7 +92,7 @@ def parse_ik_classes(raw: Mapping, where: str = "IK class file") -> dict[int, IK
                                f"keys: {sorted(_KEYS)}")
         try:
             branch = Branch.parse(str(entry["branch"]))
-        except ValueError as exc:
+        except IKError as exc:
             raise IKClassError(f"{at}: {exc}") from exc
         box_min, box_max = _vector(entry, "box_min", 3, at), _vector(entry, "box_max", 3, at)
         angles = [_vector(entry, f"{a}_deg", 2, at) for a in ("roll", "pitch", "yaw")]

@@ -24,7 +24,7 @@ from ompl import base as ob
 from ompl import geometric as og
 from ompl import util as ou
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import PlanningError
 from ftcollect.planners.collision import CollisionChecker
 
 _LOG_LEVELS = {"debug": ou.LogLevel.LOG_DEBUG, "info": ou.LogLevel.LOG_INFO,
@@ -41,9 +41,6 @@ def set_ompl_log_level(level: str = "warn") -> None:
 
 set_ompl_log_level("warn")
 
-
-class PlanningError(FtcollectError):
-    """No collision-free path was found (start or goal invalid, or the time limit ran out)."""
 
 
 @dataclass(frozen=True)

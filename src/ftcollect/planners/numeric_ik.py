@@ -5,12 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import IKError
 from ftcollect.robots.model import RobotModel
 
-
-class IKError(FtcollectError):
-    """No joint configuration reaches the pose from the given seed."""
 
 
 def solve_ik(model: RobotModel, frame: str, rotation: np.ndarray, position: np.ndarray,

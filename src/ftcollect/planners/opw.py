@@ -24,6 +24,8 @@ from typing import Literal
 
 import numpy as np
 
+from ftcollect.errors import IKError
+
 Shoulder = Literal["front", "back"]
 Elbow = Literal["up", "down"]
 Wrist = Literal["noflip", "flip"]
@@ -46,7 +48,7 @@ class Branch:
         parts = text.strip().split("-")
         if (len(parts) != 3 or parts[0] not in ("front", "back") or parts[1] not in ("up", "down")
                 or parts[2] not in ("noflip", "flip")):
-            raise ValueError(f"branch {text!r} is not shoulder-elbow-wrist with shoulder front|back, "
+            raise IKError(f"branch {text!r} is not shoulder-elbow-wrist with shoulder front|back, "
                              "elbow up|down, wrist noflip|flip (e.g. 'front-up-noflip')")
         for branch in ALL_BRANCHES:
             if str(branch) == "-".join(parts):

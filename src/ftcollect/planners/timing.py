@@ -15,12 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory as RuckigTrajectory
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import TimingError
 from ftcollect.robots.params import RobotParams
 
-
-class TimingError(FtcollectError):
-    """A path could not be time-parametrized under the given limits."""
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,7 @@
-"""Message definitions, topics, the frame schema, and the versions of what ftcollect writes.
+"""ROS 2 message types and their fixed-layout packing (ros.py, msg/), and the Parquet frame
+schema of releases with its version (frames.py). The log format that uses the message types
+is ftcollect.logfile."""
 
-LOG_SCHEMA_VERSION is the one version of the MCAP log layout (topics, types, metadata
-record); FRAME_FORMAT_VERSION that of the Parquet frame schema of releases. Bump them when
-any of their parts changes.
-"""
+from ftcollect.schemas.ros import FixedLayout, typestore
 
-from ftcollect.schemas.ros import (LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout,
-                                   Topic, typestore)
-
-__all__ = ["LOG_SCHEMA_VERSION", "METADATA_NAME", "TOPICS", "FixedLayout", "Topic", "typestore"]
+__all__ = ["FixedLayout", "typestore"]

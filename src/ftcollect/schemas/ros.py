@@ -1,4 +1,4 @@
-"""ROS 2 types (CDR) of the log topics, and fixed-layout packing of their payloads.
+"""ROS 2 types (CDR) of ftcollect's messages, and fixed-layout packing of their payloads.
 
 Every payload of a topic has one byte layout when its arrays have fixed lengths and its
 strings fixed contents (joint names, frame ids). `FixedLayout` serializes one reference
@@ -9,7 +9,6 @@ new values into a copy of those bytes: identical to rosbags' output (tested), ~1
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 
@@ -17,26 +16,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 from rosbags.typesys.store import Typestore
 
-LOG_SCHEMA_VERSION = "1.0.0"
-METADATA_NAME = "ftcollect"
-
-
-@dataclass(frozen=True)
-class Topic:
-    name: str
-    msgtype: str
-    description: str
-
-
-TOPICS: dict[str, Topic] = {t.name: t for t in (
-    Topic("/joint_states", "sensor_msgs/msg/JointState", "measured position [rad]; effort = motor current [A]"),
-    Topic("/ft_sensor/wrench", "geometry_msgs/msg/WrenchStamped", "raw F/T reading, sensor frame"),
-    Topic("/joint_command", "ftcollect_msgs/msg/JointCommand", "position setpoints sent to the robot"),
-    Topic("/reference/wrench", "geometry_msgs/msg/WrenchStamped", "the recipe's reference wrench"),
-    Topic("/sim/external_wrench", "geometry_msgs/msg/WrenchStamped", "ground truth (simulator only)"),
-    Topic("/events", "std_msgs/msg/String", "phase changes as JSON"),
-)}
-
+from ftcollect.errors import LogError
 
 @lru_cache(maxsize=1)
 def typestore() -> Typestore:
@@ -95,14 +75,14 @@ class FixedLayout:
             self.flat_format = f"{len(pieces[0])}siI{len(pieces[1])}s{n}d{len(pieces[-1])}s"
             self._flat = struct.Struct("<" + self.flat_format)
         if not self._stamp_first or [o for o, _ in cuts[1:]] != [o for o, _ in self._arrays]:
-            raise ValueError(f"{msgtype}: expected the stamp first and the arrays in field order")
+            raise LogError(f"{msgtype}: expected the stamp first and the arrays in field order")
 
     def _locate_stamp(self, store: Typestore, reference, field: str) -> int:
         probe = _with(reference, field, _stamp(store, 0x5A5A5A5A, 0x3C3C3C3C))
         data = bytes(store.serialize_cdr(probe, self.msgtype))
         offset = data.find(struct.pack("<iI", 0x5A5A5A5A, 0x3C3C3C3C))
         if offset < 0:
-            raise ValueError(f"cannot locate {field} in {self.msgtype}")
+            raise LogError(f"cannot locate {field} in {self.msgtype}")
         return offset
 
     def _locate_array(self, store: Typestore, reference, field: str) -> tuple[int, int]:
@@ -113,13 +93,13 @@ class FixedLayout:
         data = bytes(store.serialize_cdr(probe, self.msgtype))
         offset = data.find(marker.astype("<f8").tobytes())
         if offset < 0:
-            raise ValueError(f"cannot locate {field} in {self.msgtype}")
+            raise LogError(f"cannot locate {field} in {self.msgtype}")
         return offset, value.size
 
     def pack_flat(self, stamp_ns: int, values: np.ndarray) -> bytes:
         """pack() for a layout whose arrays are contiguous, with all their floats in one array."""
         if self._flat is None:
-            raise ValueError(f"{self.msgtype}: the arrays are not contiguous; use pack()")
+            raise LogError(f"{self.msgtype}: the arrays are not contiguous; use pack()")
         return self._flat.pack(*self.flat_args(stamp_ns, values))
 
     def pack(self, stamp_ns: int, *arrays: np.ndarray) -> bytes:

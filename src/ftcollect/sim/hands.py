@@ -14,6 +14,8 @@ from typing import Protocol
 
 import numpy as np
 
+from ftcollect.errors import SimulationError
+
 
 @dataclass(frozen=True, slots=True)
 class HandWrench:
@@ -70,9 +72,9 @@ class ManualContactGenerator:
                  release: float = 0.25, contact_radius: float = 0.025, max_tilt_deg: float = 30.0,
                  start: float = 0.0) -> None:
         if not 0.0 <= release < 1.0:
-            raise ValueError(f"release probability {release} must be in [0, 1)")
+            raise SimulationError(f"release probability {release} must be in [0, 1)")
         if min(transition) <= 0.0 or min(hold) < 0.0:
-            raise ValueError("push transitions must be > 0 s and holds >= 0 s")
+            raise SimulationError("push transitions must be > 0 s and holds >= 0 s")
         self._rng = np.random.default_rng(seed)
         self.max_force, self.min_force = max_force, min_force
         self.hold, self.transition, self.release = hold, transition, release

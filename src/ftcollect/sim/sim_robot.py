@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ftcollect.errors import RobotStateError, SetpointError
+from ftcollect.errors import RobotStateError, SetpointError, SimulationError
 from ftcollect.floats import max_abs
 from ftcollect.robot import RobotState
 from ftcollect.robots.model import RobotModel
@@ -100,7 +100,7 @@ class SimRobot:
         timestep = model.mj.opt.timestep
         self._nstep = int(round(self.control_period / timestep))
         if self._nstep < 1 or abs(self._nstep * timestep - self.control_period) > 1e-9:
-            raise SetpointError(f"control period {self.control_period} s is not a whole number of "
+            raise SimulationError(f"control period {self.control_period} s is not a whole number of "
                                 f"{timestep * 1e3:g} ms physics steps; use e.g. 0.010 or 0.008")
         self.position_limits = model.position_limits
         self.velocity_limits = model.params.velocity_limit

@@ -1,22 +1,34 @@
-"""Load a training run (checkpoint.json + model.pt) back into an Estimator."""
+"""The checkpoint format: a run directory that `ftcollect train` writes and every later
+command (finetune, evaluate, export) reads.
+
+    RUN/model.pt           the Estimator's state_dict (the network and its normalization)
+    RUN/checkpoint.json    checkpoint_version, model (ModelConfig), train (TrainConfig),
+                           inputs, target, normalization, dataset (the release: path, name,
+                           version, frame format, manifest sha256, configs), frames per split,
+                           seed, best_epoch, metrics, curve, signals (frame period and
+                           derivative filter), torch version, finetuned_from (fine-tuned runs)
+    RUN/curve.png          the training curve (the ridge sweep for the linear model)
+
+CHECKPOINT_VERSION is the one version of this layout: `save_run` writes it, `load_run`
+refuses any other with a message that says what to do.
+"""
 
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 
-from ftcollect.errors import FtcollectError
 from ftcollect.datasets.registry import read_manifest
-from ftcollect.train.data import DataError, Normalization, check_inputs
+from ftcollect.errors import CheckpointError, DataError
+from ftcollect.train.data import Normalization, check_inputs
 from ftcollect.train.models import Estimator, ModelConfig, build
-from ftcollect.train.trainer import CHECKPOINT_VERSION
 
+CHECKPOINT_VERSION = 1
 
-class CheckpointError(FtcollectError):
-    """A run directory is not a usable checkpoint, or does not fit the data it is given."""
 
 
 @dataclass
@@ -45,6 +57,16 @@ class Run:
             check_inputs(release, self.inputs)
         except DataError as exc:
             raise CheckpointError(f"{self.path} cannot read {release}: {exc}") from exc
+
+
+def save_run(run_dir: str | Path, estimator: Estimator, meta: dict[str, Any]) -> Path:
+    """Write a run: model.pt and checkpoint.json (`meta` with the checkpoint version added)."""
+    root = Path(run_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    torch.save(estimator.state_dict(), root / "model.pt")
+    (root / "checkpoint.json").write_text(json.dumps({"checkpoint_version": CHECKPOINT_VERSION, **meta},
+                                                     indent=2) + "\n")
+    return root
 
 
 def load_run(path: str | Path) -> Run:

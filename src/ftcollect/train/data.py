@@ -16,7 +16,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ftcollect.datasets.registry import read_manifest
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import DataError
 from ftcollect.schemas.frames import CURRENT, FRAME_FORMAT_VERSION, Q, QD, QDD, SCHEMA, WRENCH
 
 # Named input sets; the paper's is current, q, q̇, q̈ of the 6 joints (24 values per frame).
@@ -27,9 +27,6 @@ INPUT_SETS: dict[str, tuple[str, ...]] = {
 }
 TARGET = WRENCH
 
-
-class DataError(FtcollectError):
-    """A release, config or split cannot feed training as asked."""
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,7 @@ from typing import cast
 import numpy as np
 import torch
 
+from ftcollect.errors import TrainError
 from ftcollect.schemas.frames import AXES
 from ftcollect.train.checkpoint import Run
 from ftcollect.train.data import DataError, Frames, load, parse_configs, window_ends
@@ -70,7 +71,7 @@ def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...
         run.check_release(release)
     inputs = runs[0].inputs
     if any(r.inputs != inputs for r in runs):
-        raise ValueError("models with different input sets cannot share one table; evaluate them apart")
+        raise TrainError("models with different input sets cannot share one table; evaluate them apart")
     frames = load(release, names, split, inputs)
     # the mean predictor: the mean wrench of the training split of the configs evaluated
     # (for a fine-tuned model that is not the base model's training mean)

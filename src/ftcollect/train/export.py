@@ -18,16 +18,13 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import ExportError
 from ftcollect.train.checkpoint import Run
 from ftcollect.train.models import Estimator, LSTMNet
 
 FORMATS = ("torchscript", "onnx")
 SUFFIX = {"torchscript": ".pt", "onnx": ".onnx"}
 
-
-class ExportError(FtcollectError):
-    """A run cannot be exported as asked."""
 
 
 class LSTMStep(nn.Module):

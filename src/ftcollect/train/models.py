@@ -31,6 +31,8 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from ftcollect.errors import ModelConfigError
+
 KINDS = ("mlp", "lstm", "cnn", "linear")
 DEFAULT_HIDDEN = {"mlp": 1024, "lstm": 128, "cnn": 512, "linear": 1}
 SIGN_VELOCITY = 0.01     # rad/s: the width of the velocity sign feature of the linear model
@@ -45,20 +47,20 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
-            raise ValueError(f"model {self.kind!r} is not one of {', '.join(KINDS)}")
+            raise ModelConfigError(f"model {self.kind!r} is not one of {', '.join(KINDS)}")
         if self.hidden < 1 or self.window < 1:
-            raise ValueError("hidden and window must be positive")
+            raise ModelConfigError("hidden and window must be positive")
         if self.kind in ("mlp", "linear") and self.window != 1:
-            raise ValueError(f"the {self.kind} model reads one frame: window must be 1")
+            raise ModelConfigError(f"the {self.kind} model reads one frame: window must be 1")
         if not 1 <= self.degree <= 3:
-            raise ValueError("degree must be 1, 2 or 3")
+            raise ModelConfigError("degree must be 1, 2 or 3")
         if self.kind == "cnn" and self.window < 9:
-            raise ValueError("the CNN needs a window of at least 9 frames (two 5x5 convolutions)")
+            raise ModelConfigError("the CNN needs a window of at least 9 frames (two 5x5 convolutions)")
 
     @classmethod
     def of(cls, kind: str, hidden: int | None = None, window: int | None = None, degree: int = 2) -> ModelConfig:
         if kind not in KINDS:
-            raise ValueError(f"model {kind!r} is not one of {', '.join(KINDS)}")
+            raise ModelConfigError(f"model {kind!r} is not one of {', '.join(KINDS)}")
         return cls(kind, hidden or DEFAULT_HIDDEN[kind], window or (1 if kind in ("mlp", "linear") else 100),
                    degree)
 
@@ -105,7 +107,7 @@ class CNN(nn.Module):
         super().__init__()
         self.conv = nn.Sequential(nn.Conv2d(1, 3, 5), nn.ReLU(), nn.Conv2d(3, 6, 5), nn.ReLU())
         if n_in < 9:
-            raise ValueError("the CNN needs at least 9 inputs per frame (two 5x5 convolutions)")
+            raise ModelConfigError("the CNN needs at least 9 inputs per frame (two 5x5 convolutions)")
         flat = 6 * (window - 8) * (n_in - 8)
         self.fc = nn.Sequential(nn.Flatten(), nn.Linear(flat, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
                                 nn.ReLU(), nn.Linear(hidden, n_out))
@@ -192,7 +194,7 @@ class LinearModel(nn.Module):
 def build(config: ModelConfig, n_in: int, n_out: int = 6, inputs: tuple[str, ...] | None = None) -> nn.Module:
     if config.kind == "linear":
         if inputs is None or len(inputs) != n_in:
-            raise ValueError("the linear model needs the names of its inputs")
+            raise ModelConfigError("the linear model needs the names of its inputs")
         return LinearModel(inputs, n_out, config.degree)
     if config.kind == "mlp":
         return MLP(n_in, n_out, config.hidden)

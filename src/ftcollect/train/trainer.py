@@ -8,13 +8,11 @@ seed: same seed, same weights.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -22,19 +20,13 @@ import torch
 from torch import nn
 
 from ftcollect.datasets.registry import read_manifest
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import TrainError
 from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, load, parse_configs,
                                   release_ref, window_ends)
+from ftcollect.train.checkpoint import Run, save_run
 from ftcollect.train.models import Estimator, LinearModel, ModelConfig, build
+from ftcollect.train.plots import plot_curve, plot_ridge
 
-if TYPE_CHECKING:
-    from ftcollect.train.checkpoint import Run
-
-CHECKPOINT_VERSION = 1
-
-
-class TrainError(FtcollectError):
-    """Training cannot run as asked."""
 
 
 @dataclass(frozen=True)
@@ -250,12 +242,8 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
         best_state, curve, fps = fit(net, train_t, val_t, config, progress)
     net.load_state_dict(best_state)
     best = min(curve, key=lambda e: e.val_loss)
-    run = Path(out)
-    run.mkdir(parents=True, exist_ok=True)
     estimator = Estimator(net.cpu(), norm.x_mean, norm.x_std, norm.y_mean, norm.y_std)
-    torch.save(estimator.state_dict(), run / "model.pt")
     meta = {
-        "checkpoint_version": CHECKPOINT_VERSION,
         "model": config.model.as_dict(),
         "train": config.as_dict(),
         "inputs": list(inputs),
@@ -273,11 +261,11 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
     }
     if init:
         meta["finetuned_from"] = init.get("source")
-    (run / "checkpoint.json").write_text(json.dumps(meta, indent=2) + "\n")
+    run = save_run(out, estimator, meta)
     if sweep:
         plot_ridge(sweep, run / "curve.png", config.model.label)
     else:
-        plot_curve(curve, run / "curve.png", config.model.label)
+        plot_curve([e.train_loss for e in curve], [e.val_loss for e in curve], run / "curve.png", config.model.label)
     return RunResult(run, best.epoch, best.val_loss, curve, fps, sweep)
 
 
@@ -294,44 +282,6 @@ def signal_settings(release: str | Path, configs: tuple[str, ...]) -> dict:
 def concat(a: Frames, b: Frames) -> Frames:
     return Frames(np.concatenate([a.x, b.x]), np.concatenate([a.y, b.y]),
                   np.concatenate([a.starts, b.starts[1:] + len(a)]), a.episodes + b.episodes)
-
-
-def plot_curve(curve: list[Epoch], path: Path, title: str) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.semilogy([e.epoch for e in curve], [e.train_loss for e in curve], label="train")
-    ax.semilogy([e.epoch for e in curve], [e.val_loss for e in curve], label="validation")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("MSE (normalized)")
-    ax.set_title(title)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def plot_ridge(sweep: dict, path: Path, title: str) -> None:
-    """The linear model's 'training curve': validation MSE per axis over the ridge strengths."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    val = np.asarray(sweep["val_mse"])
-    for j, name in enumerate(("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")):
-        line, = ax.loglog(sweep["lambda"], val[:, j], label=name)
-        k = sweep["lambda"].index(sweep["chosen"][j])
-        ax.plot(sweep["lambda"][k], val[k, j], "o", color=line.get_color())
-    ax.set_xlabel("ridge strength")
-    ax.set_ylabel("validation MSE (normalized)")
-    ax.set_title(f"{title}: ridge sweep, chosen per axis")
-    ax.legend(ncol=3, fontsize="small")
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def finetune(run: Run, release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,

@@ -1,10 +1,10 @@
-"""MCAP logs: one file per episode, ROS 2 types in CDR, crash-safe.
+"""LogWriter: one episode into one MCAP log, as the tick loop produces it (format.py).
 
-A log is written as NAME.mcap.active and renamed to NAME.mcap on a clean close, so that
-other tools never pick up a half file. Chunks are small (CHUNK_SIZE, ~4 s of frames at
-100 Hz), so a crash loses at most the chunk in memory; `recover()` (ftcollect.mcapfile) salvages
-every complete chunk of an .active file into a valid MCAP and says how much was lost. The log holds no
-wall-clock time: message times are the robot clock, so the same seed gives the same bytes.
+A log is written as NAME.mcap.active and renamed to NAME.mcap on a clean close (also after
+Ctrl-C: the file is whole), so that other tools never pick up a half file. Chunks are small
+(CHUNK_SIZE), so a crash loses at most the chunk in memory; `recover()` salvages every
+complete chunk of an .active file. The log holds no wall-clock time: message times are the
+robot clock, so the same seed gives the same bytes (on the same machine and libraries).
 """
 
 from __future__ import annotations
@@ -18,17 +18,12 @@ from typing import Any
 import numpy as np
 
 from ftcollect import __version__
-from ftcollect.errors import FtcollectError
-from ftcollect.mcapfile import ACTIVE_SUFFIX, MESSAGE_RECORD_OVERHEAD, McapWriter, RecordBlock, recover
-from ftcollect.schemas import LOG_SCHEMA_VERSION, METADATA_NAME, TOPICS, FixedLayout, typestore
-
-__all__ = ["ACTIVE_SUFFIX", "CHUNK_SIZE", "Frame", "LogError", "LogWriter", "recover"]
-
-CHUNK_SIZE = 256 * 1024   # bytes uncompressed: ~400 frames = ~4 s at 100 Hz
-
-
-class LogError(FtcollectError):
-    """A log cannot be written, read or recovered."""
+from ftcollect.errors import LogError
+from ftcollect.logfile.format import (ACTIVE_SUFFIX, CHUNK_SIZE, LIBRARY_PREFIX, LOG_SCHEMA_VERSION, METADATA_NAME,
+                                      TOPICS, layouts)
+from ftcollect.logfile.mcap_writer import McapWriter, RecordBlock
+from ftcollect.logfile.records import MESSAGE_RECORD_OVERHEAD
+from ftcollect.schemas import FixedLayout, typestore
 
 
 @dataclass(frozen=True)
@@ -80,7 +75,7 @@ class LogWriter:
             self._file = open(self.active, "xb")
         except OSError as exc:
             raise LogError(f"cannot write {self.active}: {exc.strerror}; choose a writable --out") from exc
-        w = McapWriter(self._file, chunk_size=self.chunk_size, library=f"ftcollect/{__version__}")
+        w = McapWriter(self._file, chunk_size=self.chunk_size, library=f"{LIBRARY_PREFIX}/{__version__}")
         store = typestore()
         self._channels: dict[str, int] = {}
         for topic in TOPICS.values():
@@ -97,7 +92,7 @@ class LogWriter:
                                                     "software_version": __version__,
                                                     **self.metadata}.items()})
         self._writer = w
-        self._layouts = _layouts(self.joint_names, self.ft_frame, self.reference_frame)
+        self._layouts = layouts(self.joint_names, self.ft_frame, self.reference_frame)
         # frames wait in a block of message records until their chunk is full (or an event
         # comes): per frame only its arrays are copied in; see RecordBlock
         self._blocks: dict[tuple[bool, bool, bool], tuple[RecordBlock, tuple]] = {}
@@ -237,30 +232,3 @@ class LogWriter:
         msg = store.types["std_msgs/msg/String"](data=json.dumps({"event": name, **fields}, sort_keys=True))
         self._add("/events", stamp_ns, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
 
-
-def _layouts(joint_names: tuple[str, ...], ft_frame: str, reference_frame: str = "task") -> dict[str, FixedLayout]:
-    store = typestore()
-    T = store.types
-    n = len(joint_names)
-    stamp = T["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
-    header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="")
-    js = T["sensor_msgs/msg/JointState"](header=header, name=list(joint_names), position=np.zeros(n),
-                                         velocity=np.zeros(0), effort=np.zeros(n))
-    v3 = T["geometry_msgs/msg/Vector3"]
-    ws = T["geometry_msgs/msg/WrenchStamped"](
-        header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=ft_frame),
-        wrench=T["geometry_msgs/msg/Wrench"](force=v3(x=0.0, y=0.0, z=0.0), torque=v3(x=0.0, y=0.0, z=0.0)))
-    cmd = T["ftcollect_msgs/msg/JointCommand"](stamp=stamp, position=np.zeros(6), velocity=np.zeros(6))
-    return {
-        "joint_states": FixedLayout("sensor_msgs/msg/JointState", js, ("position", "effort"), "header.stamp"),
-        "wrench": FixedLayout("geometry_msgs/msg/WrenchStamped", ws, ("wrench.force", "wrench.torque"),
-                              "header.stamp"),
-        "command": FixedLayout("ftcollect_msgs/msg/JointCommand", cmd, ("position", "velocity"), "stamp"),
-        "reference": FixedLayout("geometry_msgs/msg/WrenchStamped", _with_frame(ws, reference_frame),
-                                 ("wrench.force", "wrench.torque"), "header.stamp"),
-    }
-
-
-def _with_frame(ws, frame_id: str):
-    h = ws.header
-    return type(ws)(header=type(h)(stamp=h.stamp, frame_id=frame_id), wrench=ws.wrench)

@@ -8,8 +8,8 @@ from pathlib import Path
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from ftcollect.collect.recorder import ACTIVE_SUFFIX, LogError
-from ftcollect.schemas import METADATA_NAME
+from ftcollect.errors import LogError
+from ftcollect.logfile.format import ACTIVE_SUFFIX, METADATA_NAME
 
 
 def summarize(path: str | Path) -> str:

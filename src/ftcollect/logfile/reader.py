@@ -1,11 +1,12 @@
-"""Read ftcollect MCAP logs into arrays, topic by topic.
+"""Read ftcollect logs into arrays, topic by topic.
 
 Fast path: the chunks are decompressed one by one and, for each channel, the message
 index gives every message's offset in the chunk; when all payloads of a topic have one
 byte layout (same length, and the same bytes outside the stamp and the float arrays as a
 reference message decoded once), the floats are read for the whole topic with numpy from
 those fixed offsets. Otherwise each message is deserialized with rosbags. Both paths give
-identical arrays (tested).
+identical arrays (tested). A log of a log schema this version does not read is refused
+(format.check_version).
 """
 
 from __future__ import annotations
@@ -21,22 +22,11 @@ import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
-from ftcollect.errors import FtcollectError
-from ftcollect.schemas import METADATA_NAME, FixedLayout, typestore
-
-
-class ReadError(FtcollectError):
-    """A log cannot be read as an ftcollect log."""
-
-
-# per topic: the float fields to read, in order, and how many values each has
-FIELDS: dict[str, tuple[tuple[str, int], ...]] = {
-    "/joint_states": (("position", 6), ("effort", 6)),
-    "/ft_sensor/wrench": (("wrench.force", 3), ("wrench.torque", 3)),
-    "/sim/external_wrench": (("wrench.force", 3), ("wrench.torque", 3)),
-    "/reference/wrench": (("wrench.force", 3), ("wrench.torque", 3)),
-    "/joint_command": (("position", 6), ("velocity", 6)),
-}
+from ftcollect.errors import LogError, TruncatedLogError
+from ftcollect.logfile.format import FIELDS, METADATA_NAME, STAMP_FIELD, check_version
+from ftcollect.logfile.records import (MESSAGE_FIXED, MESSAGE_LENGTH_OFFSET, MESSAGE_RECORD_OVERHEAD,
+                                       read_chunk_records, read_message_index)
+from ftcollect.schemas import FixedLayout, typestore
 
 
 @dataclass
@@ -65,7 +55,7 @@ def _values(msg, name: str, n: int) -> list[float]:
         return [msg.x, msg.y, msg.z]
     arr = np.asarray(msg, dtype=float)
     if arr.shape != (n,):
-        raise ReadError(f"field {name} has {arr.size} values, expected {n}")
+        raise LogError(f"field {name} has {arr.size} values, expected {n}")
     return arr.tolist()
 
 
@@ -76,25 +66,26 @@ def read_log(path: str | Path, *, fast: bool = True) -> LogData:
     try:
         f = open(p, "rb")
     except OSError as exc:
-        raise ReadError(f"cannot read {p}: {exc.strerror}") from exc
+        raise LogError(f"cannot read {p}: {exc.strerror}") from exc
     with f:
         try:
             reader = make_reader(f)
             summary = reader.get_summary()
             meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
         except (McapError, ValueError, struct.error) as exc:
-            raise ReadError(f"{p} is not a complete MCAP ({exc}); run `ftcollect recover {p}` first") from exc
+            raise TruncatedLogError(f"{p} is not a complete MCAP ({exc}); run `ftcollect recover {p}` first") from exc
         if summary is None:
-            raise ReadError(f"{p} has no summary section; run `ftcollect recover {p}` first")
+            raise TruncatedLogError(f"{p} has no summary section; run `ftcollect recover {p}` first")
         raw = meta.get(METADATA_NAME)
         if raw is None:
-            raise ReadError(f"{p} has no '{METADATA_NAME}' metadata record: not an ftcollect log "
+            raise LogError(f"{p} has no '{METADATA_NAME}' metadata record: not an ftcollect log "
                             "(foreign bags need a topic mapping)")
         metadata = {k: _json(v) for k, v in raw.items()}
+        check_version(metadata, p)
         by_topic = {c.topic: (cid, c) for cid, c in summary.channels.items()}
         wanted = {t: by_topic[t] for t in FIELDS if t in by_topic}
         if "/joint_states" not in wanted:
-            raise ReadError(f"{p} has no /joint_states; topics: {', '.join(sorted(by_topic))}")
+            raise LogError(f"{p} has no /joint_states; topics: {', '.join(sorted(by_topic))}")
         log = LogData(path=p, metadata=metadata, joint_names=())
         schema_names = {sid: s.name for sid, s in summary.schemas.items()}
         events_cid = by_topic["/events"][0] if "/events" in by_topic else None
@@ -129,7 +120,7 @@ def read_log(path: str | Path, *, fast: bool = True) -> LogData:
             log.topics[topic] = data
             if topic == "/joint_states":
                 if len(data.time) == 0:
-                    raise ReadError(f"{p} has no joint states (an empty log)")
+                    raise LogError(f"{p} has no joint states (an empty log)")
                 first: Any = blobs[0] if fast else msgs[0][1]
                 js0: Any = store.deserialize_cdr(bytes(first), "sensor_msgs/msg/JointState")
                 log.joint_names = tuple(js0.name)
@@ -150,47 +141,31 @@ def _payloads_by_chunk(f, summary, channels: set[int]) -> dict[int, tuple[np.nda
     times: dict[int, list[np.ndarray]] = {cid: [] for cid in channels}
     parts: dict[int, list[np.ndarray | list[bytes]]] = {cid: [] for cid in channels}
     dctx = zstandard.ZstdDecompressor()
+    length_at = MESSAGE_LENGTH_OFFSET + np.arange(8)
+    data = MESSAGE_RECORD_OVERHEAD                     # where a message record's payload begins
     for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-        f.seek(ci.chunk_start_offset)
-        head = f.read(9)
-        if len(head) < 9 or head[0] != 0x06:
-            raise ReadError("a chunk index points at no chunk; the file is damaged: run ftcollect recover")
-        content = f.read(struct.unpack("<Q", head[1:9])[0])
-        usize = struct.unpack_from("<Q", content, 16)[0]
-        clen = struct.unpack_from("<I", content, 28)[0]
-        compression = content[32:32 + clen].decode()
-        pos = 32 + clen
-        rlen = struct.unpack_from("<Q", content, pos)[0]
-        records = content[pos + 8: pos + 8 + rlen]
-        if compression == "zstd":
-            records = dctx.decompress(records, max_output_size=usize)
-        elif compression:
-            raise ReadError(f"chunk compression {compression!r} is not supported by the fast path")
-        rec = np.frombuffer(records, dtype=np.uint8)
+        rec = read_chunk_records(f, ci.chunk_start_offset, dctx)
         for cid, offset in ci.message_index_offsets.items():
             if cid not in channels:
                 continue
-            f.seek(offset)
-            h = f.read(9)
-            body = f.read(struct.unpack("<Q", h[1:9])[0])
-            n = struct.unpack_from("<I", body, 2)[0] // 16
-            entries = np.frombuffer(body, dtype="<u8", count=2 * n, offset=6).reshape(n, 2)
+            entries = read_message_index(f, offset)
+            n = len(entries)
             offs = entries[:, 1].astype(np.int64)
-            # message record: opcode(1) length(8) channel(2) sequence(4) log(8) publish(8) data
-            lengths = np.ascontiguousarray(rec[offs[:, None] + 1 + np.arange(8)]).view("<u8").ravel()
+            lengths = np.ascontiguousarray(rec[offs[:, None] + length_at]).view("<u8").ravel()
             times[cid].append(entries[:, 0].astype(np.int64))
             if n and np.all(lengths == lengths[0]):
-                size = int(lengths[0]) - 22
+                size = int(lengths[0]) - MESSAGE_FIXED
                 steps = np.diff(offs)
                 if n > 1 and np.all(steps == steps[0]) and steps[0] >= size:
                     # evenly spaced records (a fixed frame pattern): one strided view
-                    view = np.lib.stride_tricks.as_strided(rec[int(offs[0]) + 31:], shape=(n, size),
+                    view = np.lib.stride_tricks.as_strided(rec[int(offs[0]) + data:], shape=(n, size),
                                                            strides=(int(steps[0]), 1), writeable=False)
                     parts[cid].append(np.array(view))
                 else:
-                    parts[cid].append(rec[offs[:, None] + 31 + np.arange(size)])
+                    parts[cid].append(rec[offs[:, None] + data + np.arange(size)])
             else:
-                parts[cid].append([records[o + 31: o + 9 + int(ln)] for o, ln in zip(offs, lengths)])
+                parts[cid].append([rec[o + data: o + data + int(ln) - MESSAGE_FIXED].tobytes()
+                                   for o, ln in zip(offs, lengths)])
     out: dict[int, tuple[np.ndarray, object]] = {}
     for cid in channels:
         t = np.concatenate(times[cid]) if times[cid] else np.zeros(0, np.int64)
@@ -201,10 +176,6 @@ def _payloads_by_chunk(f, summary, channels: set[int]) -> dict[int, tuple[np.nda
         else:
             out[cid] = (t, [bytes(r) for x in pieces for r in (x if isinstance(x, list) else list(x))])
     return out
-
-
-STAMP_FIELD = {"sensor_msgs/msg/JointState": "header.stamp", "geometry_msgs/msg/WrenchStamped": "header.stamp",
-               "ftcollect_msgs/msg/JointCommand": "stamp"}
 
 
 def _decode_fixed(store, msgtype: str, topic: str, times: np.ndarray, blobs) -> TopicData | None:
@@ -218,7 +189,7 @@ def _decode_fixed(store, msgtype: str, topic: str, times: np.ndarray, blobs) -> 
     ref = store.deserialize_cdr(bytes(blobs[0]), msgtype)
     try:
         layout = FixedLayout(msgtype, ref, tuple(name for name, _ in FIELDS[topic]), STAMP_FIELD[msgtype])
-    except (ValueError, AttributeError):
+    except (LogError, AttributeError):
         return None
     if len(layout.template) != size:
         return None

@@ -1,6 +1,4 @@
-"""MCAP files: a lean writer for the tick loop, and recovery of files cut short.
-
-The writer: chunked, zstd, indexed, with CRCs.
+"""A lean MCAP writer for the tick loop: chunked, zstd, indexed, with CRCs.
 
 The `mcap` package's Writer builds a dataclass and several small writes per message
 (~10 us); at four messages per 10 ms frame that alone would cap a simulated collection
@@ -16,48 +14,18 @@ it back with mcap's reader (CRCs validated) and with rosbags.
 
 from __future__ import annotations
 
-import os
 import struct
 import zlib
 from collections import defaultdict
-from dataclasses import dataclass
-from pathlib import Path
 from typing import BinaryIO
 
 import numpy as np
 import zstandard
-from mcap.exceptions import McapError
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 
-from ftcollect import __version__
-from ftcollect.errors import FtcollectError
-
-ACTIVE_SUFFIX = ".active"
-
-MAGIC = b"\x89MCAP0\r\n"
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA = 0x07, 0x08, 0x0B, 0x0C
-OP_METADATA_INDEX, OP_SUMMARY_OFFSET, OP_DATA_END = 0x0D, 0x0E, 0x0F
-
-MESSAGE_HEADER = "BQHIQQ"                 # opcode, length, channel, sequence, log time, publish time
-_MESSAGE = struct.Struct("<" + MESSAGE_HEADER)
-_MESSAGE_FIXED = 2 + 4 + 8 + 8
-MESSAGE_RECORD_OVERHEAD = _MESSAGE.size   # bytes of a message record before its data
-
-
-def _str(s: str) -> bytes:
-    b = s.encode()
-    return struct.pack("<I", len(b)) + b
-
-
-def _map(m: dict[str, str]) -> bytes:
-    body = b"".join(_str(k) + _str(v) for k, v in sorted(m.items()))
-    return struct.pack("<I", len(body)) + body
-
-
-def _record(opcode: int, content: bytes) -> bytes:
-    return struct.pack("<BQ", opcode, len(content)) + content
+from ftcollect.logfile.records import (MAGIC, MESSAGE, MESSAGE_FIXED, MESSAGE_HEADER, MESSAGE_RECORD_OVERHEAD,
+                                       OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END, OP_FOOTER, OP_HEADER,
+                                       OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_METADATA_INDEX, OP_SCHEMA,
+                                       OP_STATISTICS, OP_SUMMARY_OFFSET, record, string, string_map)
 
 
 def _index_body(entries: list) -> bytes:
@@ -104,7 +72,7 @@ class RecordBlock:
         for m, (channel_id, payload, stamp, arrays) in enumerate(messages):
             start = len(template)
             entries.append((channel_id, start))
-            template += _MESSAGE.pack(OP_MESSAGE, _MESSAGE_FIXED + len(payload), channel_id, 0, 0, 0) + payload
+            template += MESSAGE.pack(OP_MESSAGE, MESSAGE_FIXED + len(payload), channel_id, 0, 0, 0) + payload
             body = start + MESSAGE_RECORD_OVERHEAD
             names += [f"seq{m}", f"log{m}", f"pub{m}"]
             formats += ["<u4", "<u8", "<u8"]
@@ -167,7 +135,7 @@ class McapWriter:
         self._metadata = 0
         self._open_chunk()
         self._write(MAGIC)
-        self._write(_record(OP_HEADER, _str(profile) + _str(library)))
+        self._write(record(OP_HEADER, string(profile) + string(library)))
 
     # -- low level ------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
@@ -187,7 +155,7 @@ class McapWriter:
     # -- definitions ----------------------------------------------------------------------
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = len(self._schemas) + 1
-        rec = _record(OP_SCHEMA, struct.pack("<H", sid) + _str(name) + _str(encoding)
+        rec = record(OP_SCHEMA, struct.pack("<H", sid) + string(name) + string(encoding)
                       + struct.pack("<I", len(data)) + data)
         self._schemas.append(rec)
         self._write(rec)
@@ -196,8 +164,8 @@ class McapWriter:
     def register_channel(self, topic: str, message_encoding: str, schema_id: int,
                          metadata: dict[str, str] | None = None) -> int:
         cid = len(self._channels)
-        rec = _record(OP_CHANNEL, struct.pack("<HH", cid, schema_id) + _str(topic)
-                      + _str(message_encoding) + _map(metadata or {}))
+        rec = record(OP_CHANNEL, struct.pack("<HH", cid, schema_id) + string(topic)
+                      + string(message_encoding) + string_map(metadata or {}))
         self._channels.append(rec)
         self._channel_ids.append(cid)
         self._write(rec)
@@ -205,9 +173,9 @@ class McapWriter:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._flush_chunk()
-        rec = _record(OP_METADATA, _str(name) + _map(data))
-        self._metadata_index.append(_record(OP_METADATA_INDEX, struct.pack("<QQ", self._offset, len(rec))
-                                            + _str(name)))
+        rec = record(OP_METADATA, string(name) + string_map(data))
+        self._metadata_index.append(record(OP_METADATA_INDEX, struct.pack("<QQ", self._offset, len(rec))
+                                            + string(name)))
         self._metadata += 1
         self._write(rec)
 
@@ -215,7 +183,7 @@ class McapWriter:
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0) -> None:
         self._index[channel_id].append((log_time, self._buf_size))
-        header = _MESSAGE.pack(OP_MESSAGE, _MESSAGE_FIXED + len(data), channel_id, sequence,
+        header = MESSAGE.pack(OP_MESSAGE, MESSAGE_FIXED + len(data), channel_id, sequence,
                                log_time, publish_time)
         self._buf.append(header)
         self._buf.append(data)
@@ -269,21 +237,21 @@ class McapWriter:
         records = b"".join(self._buf)
         compressed = self._zstd.compress(records)
         start, end = self._chunk_start or 0, self._chunk_end
-        content = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records)) + _str("zstd")
+        content = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records)) + string("zstd")
                    + struct.pack("<Q", len(compressed)) + compressed)
         chunk_offset = self._offset
-        self._write(_record(OP_CHUNK, content))
+        self._write(record(OP_CHUNK, content))
         chunk_length = self._offset - chunk_offset
         index_offsets = []
         index_start = self._offset
         for cid in sorted(self._index):
             body = _index_body(self._index[cid])
             index_offsets.append((cid, self._offset))
-            self._write(_record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(body)) + body))
+            self._write(record(OP_MESSAGE_INDEX, struct.pack("<HI", cid, len(body)) + body))
         offsets = b"".join(struct.pack("<HQ", cid, off) for cid, off in index_offsets)
-        self._chunk_index.append(_record(OP_CHUNK_INDEX, struct.pack("<QQQQ", start, end, chunk_offset, chunk_length)
+        self._chunk_index.append(record(OP_CHUNK_INDEX, struct.pack("<QQQQ", start, end, chunk_offset, chunk_length)
                                          + struct.pack("<I", len(offsets)) + offsets
-                                         + struct.pack("<Q", self._offset - index_start) + _str("zstd")
+                                         + struct.pack("<Q", self._offset - index_start) + string("zstd")
                                          + struct.pack("<QQ", len(compressed), len(records))))
         self._start_time = start if self._start_time is None else min(self._start_time, start)
         self._end_time = max(self._end_time, end)
@@ -293,7 +261,7 @@ class McapWriter:
     # -- the end ----------------------------------------------------------------------------
     def finish(self) -> None:
         self._flush_chunk()
-        self._write(_record(OP_DATA_END, struct.pack("<I", self._crc)))
+        self._write(record(OP_DATA_END, struct.pack("<I", self._crc)))
         summary_start = self._offset
         self._crc = 0                      # from here on: the summary CRC
         groups: list[tuple[int, int, int]] = []
@@ -307,7 +275,7 @@ class McapWriter:
             groups.append((opcode, start, self._offset - start))
 
         counts = b"".join(struct.pack("<HQ", cid, n) for cid, n in sorted(self._counts.items()))
-        stats = _record(OP_STATISTICS, struct.pack("<QHIIIIQQ", self._message_count, len(self._schemas),
+        stats = record(OP_STATISTICS, struct.pack("<QHIIIIQQ", self._message_count, len(self._schemas),
                                                    len(self._channels), 0, self._metadata, self._chunks,
                                                    self._start_time or 0, self._end_time)
                         + struct.pack("<I", len(counts)) + counts)
@@ -318,68 +286,8 @@ class McapWriter:
         group(OP_CHUNK_INDEX, self._chunk_index)
         offset_start = self._offset
         for opcode, start, length in groups:
-            self._write(_record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", opcode, start, length)))
+            self._write(record(OP_SUMMARY_OFFSET, struct.pack("<BQQ", opcode, start, length)))
         head = struct.pack("<BQQQ", OP_FOOTER, 8 + 8 + 4, summary_start, offset_start)
         self._crc = zlib.crc32(head, self._crc)
         self._f.write(head + struct.pack("<I", self._crc) + MAGIC)
         self._f.flush()
-
-
-class RecoveryError(FtcollectError):
-    """A file cannot be recovered."""
-
-
-@dataclass(frozen=True)
-class RecoveryReport:
-    source: Path
-    output: Path
-    messages: int
-    bytes_read: int
-    bytes_lost: int
-    complete: bool     # the source had its footer: nothing was lost
-
-
-def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) -> RecoveryReport:
-    """Salvage every complete chunk of a (truncated) MCAP into a valid file.
-
-    output defaults to the name without `.active` (NAME.mcap), or NAME.recovered.mcap when
-    that exists. Schemas, channels, metadata and messages are copied in file order.
-    """
-    src = Path(path)
-    if not src.is_file():
-        raise RecoveryError(f"{src} does not exist")
-    if output is None:
-        base = src.with_name(src.name[: -len(ACTIVE_SUFFIX)]) if src.name.endswith(ACTIVE_SUFFIX) else src
-        output = base if base != src and not base.exists() else base.with_suffix(".recovered.mcap")
-    out = Path(output)
-    if out.exists():
-        raise RecoveryError(f"{out} exists; pass another output path")
-    size = src.stat().st_size
-    schemas: dict[int, int] = {}
-    channels: dict[int, int] = {}
-    messages = 0
-    complete = False
-    last_good = 0
-    with open(src, "rb") as f, open(out, "xb") as g:
-        w = McapWriter(g, chunk_size=256 * 1024, library=f"ftcollect/{__version__} recover")
-        reader = StreamReader(f, skip_magic=False)
-        try:
-            for record in reader.records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = w.register_schema(record.name, record.encoding, record.data)
-                elif isinstance(record, Channel):
-                    channels[record.id] = w.register_channel(record.topic, record.message_encoding,
-                                                             schemas[record.schema_id], dict(record.metadata))
-                elif isinstance(record, Message):
-                    w.add_message(channels[record.channel_id], record.log_time, record.data,
-                                  record.publish_time, record.sequence)
-                    messages += 1
-                    last_good = f.tell()
-                elif isinstance(record, Metadata):
-                    w.add_metadata(record.name, dict(record.metadata))
-            complete = True
-        except (McapError, struct.error, EOFError):
-            pass            # the cut: everything before it is copied; zstd/lz4 errors included
-        w.finish()
-    return RecoveryReport(source=src, output=out, messages=messages, bytes_read=last_good if not complete else size,
-                          bytes_lost=0 if complete else size - last_good, complete=complete)

@@ -1,0 +1,128 @@
+"""The ftcollect log format: what an episode's MCAP file holds, its one version, and how a
+reader tells an ftcollect log from anything else.
+
+A log is one MCAP file per episode, profile ros2, messages in CDR:
+
+| topic | type | content |
+|---|---|---|
+| /joint_states | sensor_msgs/msg/JointState | measured position [rad]; effort = motor current [A] |
+| /ft_sensor/wrench | geometry_msgs/msg/WrenchStamped | raw F/T reading, sensor frame |
+| /joint_command | ftcollect_msgs/msg/JointCommand | the setpoint and its feed-forward velocity |
+| /reference/wrench | geometry_msgs/msg/WrenchStamped | the recipe's reference (contact recipes) |
+| /sim/external_wrench | geometry_msgs/msg/WrenchStamped | ground truth (simulator only) |
+| /events | std_msgs/msg/String | phase changes as JSON {"event": name, ...} |
+
+and one metadata record, METADATA_NAME, whose values are strings (JSON for anything not a
+string): log_schema_version, software_version, recipe, config, ik_class, seed, episode,
+episode_seed, robot, model_hash, tool, ft_frame, control_period (and reference_frame in the
+contact recipes). Message times are the robot's clock (ns); nothing holds wall-clock time.
+
+LOG_SCHEMA_VERSION is semantic: a reader reads every log of its major version (a minor
+version adds, never changes) and refuses any other with a message naming the version and
+the ftcollect that wrote it (`check_version`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ftcollect import __version__
+from ftcollect.errors import LogError
+from ftcollect.logfile.records import read_header
+from ftcollect.schemas import FixedLayout, typestore
+
+LOG_SCHEMA_VERSION = "1.0.0"
+METADATA_NAME = "ftcollect"
+LIBRARY_PREFIX = "ftcollect"       # the MCAP header's library field: "ftcollect/VERSION"
+ACTIVE_SUFFIX = ".active"          # NAME.mcap.active while written; renamed NAME.mcap when closed
+CHUNK_SIZE = 256 * 1024            # bytes uncompressed: ~430 frames = ~4.3 s at 100 Hz
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    msgtype: str
+    description: str
+
+
+TOPICS: dict[str, Topic] = {t.name: t for t in (
+    Topic("/joint_states", "sensor_msgs/msg/JointState", "measured position [rad]; effort = motor current [A]"),
+    Topic("/ft_sensor/wrench", "geometry_msgs/msg/WrenchStamped", "raw F/T reading, sensor frame"),
+    Topic("/joint_command", "ftcollect_msgs/msg/JointCommand", "position setpoints sent to the robot"),
+    Topic("/reference/wrench", "geometry_msgs/msg/WrenchStamped", "the recipe's reference wrench"),
+    Topic("/sim/external_wrench", "geometry_msgs/msg/WrenchStamped", "ground truth (simulator only)"),
+    Topic("/events", "std_msgs/msg/String", "phase changes as JSON"),
+)}
+
+# per topic with values: its float fields in order, and how many values each has
+FIELDS: dict[str, tuple[tuple[str, int], ...]] = {
+    "/joint_states": (("position", 6), ("effort", 6)),
+    "/ft_sensor/wrench": (("wrench.force", 3), ("wrench.torque", 3)),
+    "/sim/external_wrench": (("wrench.force", 3), ("wrench.torque", 3)),
+    "/reference/wrench": (("wrench.force", 3), ("wrench.torque", 3)),
+    "/joint_command": (("position", 6), ("velocity", 6)),
+}
+
+# where each message type carries its stamp
+STAMP_FIELD = {"sensor_msgs/msg/JointState": "header.stamp", "geometry_msgs/msg/WrenchStamped": "header.stamp",
+               "ftcollect_msgs/msg/JointCommand": "stamp"}
+
+
+def is_ftcollect_log(path: str | os.PathLike) -> bool:
+    """An ftcollect log (its MCAP header names ftcollect as the writing library), not a bag
+    from elsewhere. A `.mcap.active` file is ours, cut short; a file that is no readable MCAP
+    counts as ours too, so that the reader says what is wrong with it."""
+    p = Path(path)
+    if p.name.endswith(".mcap" + ACTIVE_SUFFIX):
+        return True
+    if p.suffix != ".mcap" or not p.is_file():
+        return False
+    with open(p, "rb") as f:
+        header = read_header(f)
+    return header is None or header[1].startswith(LIBRARY_PREFIX)
+
+
+def check_version(metadata: dict[str, Any], path: str | os.PathLike) -> None:
+    """Refuse a log whose schema this ftcollect does not read (another major version)."""
+    version = str(metadata.get("log_schema_version", ""))
+    writer = metadata.get("software_version", "an unknown version")
+    if version.split(".")[0] == LOG_SCHEMA_VERSION.split(".")[0]:
+        return
+    if not version:
+        raise LogError(f"{path} has an '{METADATA_NAME}' record without a log_schema_version: not a log this "
+                       f"ftcollect ({__version__}) can read")
+    raise LogError(f"{path} has log schema {version} (written by ftcollect {writer}); this ftcollect "
+                   f"({__version__}) reads log schema {LOG_SCHEMA_VERSION.split('.')[0]}.x. Read it with "
+                   f"ftcollect {writer} (pip install ftcollect=={writer})")
+
+
+def layouts(joint_names: tuple[str, ...], ft_frame: str, reference_frame: str = "task") -> dict[str, FixedLayout]:
+    """The fixed byte layouts of the per-frame messages of a log with these joints and frames."""
+    store = typestore()
+    T = store.types
+    n = len(joint_names)
+    stamp = T["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
+    header = T["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+    js = T["sensor_msgs/msg/JointState"](header=header, name=list(joint_names), position=np.zeros(n),
+                                         velocity=np.zeros(0), effort=np.zeros(n))
+    v3 = T["geometry_msgs/msg/Vector3"]
+
+    def wrench(frame_id: str) -> Any:
+        return T["geometry_msgs/msg/WrenchStamped"](
+            header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame_id),
+            wrench=T["geometry_msgs/msg/Wrench"](force=v3(x=0.0, y=0.0, z=0.0), torque=v3(x=0.0, y=0.0, z=0.0)))
+
+    cmd = T["ftcollect_msgs/msg/JointCommand"](stamp=stamp, position=np.zeros(6), velocity=np.zeros(6))
+    return {
+        "joint_states": FixedLayout("sensor_msgs/msg/JointState", js, ("position", "effort"), "header.stamp"),
+        "wrench": FixedLayout("geometry_msgs/msg/WrenchStamped", wrench(ft_frame), ("wrench.force", "wrench.torque"),
+                              "header.stamp"),
+        "command": FixedLayout("ftcollect_msgs/msg/JointCommand", cmd, ("position", "velocity"), "stamp"),
+        "reference": FixedLayout("geometry_msgs/msg/WrenchStamped", wrench(reference_frame),
+                                 ("wrench.force", "wrench.torque"), "header.stamp"),
+    }
