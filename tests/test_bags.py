@@ -129,7 +129,7 @@ def test_bag_errors_name_what_to_pass(bags, tmp_path):
         read_bag(ros2, TopicMapping(joint_states="/robot/joints", wrench="/robot/joints"))
     with pytest.raises(MappingError, match="current_field = 'torque'.*its fields: .*effort"):
         read_bag(ros2, TopicMapping(joint_states="/robot/joints", wrench="/ati/wrench", current_field="torque"))
-    with pytest.raises(MappingError, match="unknown mapping keys"):
+    with pytest.raises(MappingError, match="mapping: unknown keys"):
         TopicMapping.from_dict({"joint_state": "/x"})
     result = CliRunner().invoke(main, ["convert", str(ros2), "--name", "x", "--version", "0.1.0",
                                        "--out", str(tmp_path)])

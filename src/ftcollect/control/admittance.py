@@ -22,14 +22,14 @@ Reference and measured wrench are what the tool applies (pressing on a plate wit
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
 from ftcollect.control.wrench import WrenchSource
 from ftcollect.errors import ControlError
+from ftcollect.kernels import clip_halves, within_box
 from ftcollect.planners.diff_ik import DifferentialIK
 from ftcollect.robot import RobotState
 from ftcollect.robots.model import RobotModel
@@ -87,28 +87,27 @@ class Admittance:
         dt = self.period
         force = error - self._k * self.x if self._spring else error
         v = self._keep * self.v + self._gain * force
-        _limit(v, self._speed)
+        clip_halves(v, *self._speed)
         x = self.x + dt * v
-        _limit(x, self._reach)
+        clip_halves(x, *self._reach)
         self.v = (x - self.x) / dt              # what the limits let through
         self.x = x
         return x
 
 
-def _within(p: list[float], lo: list[float], hi: list[float]) -> bool:
-    """lo <= p <= hi in every coordinate (False for a NaN)."""
-    return all(a <= v <= b for v, a, b in zip(p, lo, hi))
+@dataclass(frozen=True, slots=True)
+class _Walls:
+    """The box the commanded tip stays in (m, base frame), and its corners as float lists for
+    the per-period test (kernels.within_box)."""
 
+    lo: np.ndarray
+    hi: np.ndarray
+    lo_list: list[float] = field(init=False)
+    hi_list: list[float] = field(init=False)
 
-def _limit(a: np.ndarray, bounds: tuple[float, float]) -> None:
-    """Scale the linear and the angular half of `a` (6,) in place to norms <= bounds."""
-    x0, x1, x2, r0, r1, r2 = a.tolist()          # six floats: cheaper than numpy reductions
-    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-    if n > bounds[0]:
-        a[:3] *= bounds[0] / n
-    n = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-    if n > bounds[1]:
-        a[3:] *= bounds[1] / n
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "lo_list", self.lo.tolist())
+        object.__setattr__(self, "hi_list", self.hi.tolist())
 
 
 class ForceController:
@@ -159,8 +158,7 @@ class ForceController:
     @bounds.setter
     def bounds(self, box: tuple[np.ndarray, np.ndarray] | None) -> None:
         self._box = None if box is None else (np.asarray(box[0], float), np.asarray(box[1], float))
-        # as floats too: the per-period test is cheaper in Python than in numpy
-        self._walls = None if self._box is None else (*self._box, self._box[0].tolist(), self._box[1].tolist())
+        self._walls = None if self._box is None else _Walls(*self._box)
 
     def reset(self, q: np.ndarray) -> None:
         """Start from the robot at q: no offset, the command where the robot is."""
@@ -213,9 +211,9 @@ class ForceController:
             # turned about the compliance centre, not the tip: the tip swings about it
             p = p + (r_nom[:, 2] - r[:, 2]) * self.compliance_centre
         walls = self._walls
-        if walls is not None and not _within(p.tolist(), walls[2], walls[3]):
+        if walls is not None and not within_box(p.tolist(), walls.lo_list, walls.hi_list):
             # at a wall: stop there, no push into it
-            inside = np.clip(p, walls[0], walls[1])
+            inside = np.clip(p, walls.lo, walls.hi)
             a = self.admittance                        # x is a.x: clamp it, and v with it
             before = x[:3] - a.v[:3] * self.period
             x[:3] = frame.T @ (inside - p_nom)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftcollect.floats import max_abs
+from ftcollect.kernels import LimitClearance, max_abs, wrench_within
 from ftcollect.robot import RobotState
 
 
@@ -27,7 +27,7 @@ class SafetyMonitor:
                  limits: SafetyLimits = SafetyLimits(), *, tip_position=None,
                  box: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         self.limits = limits
-        self._lo, self._hi = position_limits[:, 0], position_limits[:, 1]
+        self._limits = np.asarray(position_limits, dtype=float)
         self._vmax = velocity_limits * limits.velocity_factor * period   # rad per period
         self._tip = tip_position
         self._box = box
@@ -36,20 +36,15 @@ class SafetyMonitor:
         self._vmin = float(self._vmax.min())
         self._f2 = limits.max_force ** 2
         self._t2 = limits.max_torque ** 2
-        self._limit_clearance = -1.0     # rad every joint is still from its limits, at least
+        self._limit_clearance = LimitClearance(position_limits)
 
     def check(self, state: RobotState) -> str | None:
         q = state.position
-        # position limits: the nearest limit's distance, spent by each step's largest joint
-        # move, and measured again only when used up (exact: no joint can cross unnoticed)
+        # position limits: measured in full only when the steps since have used up the
+        # clearance the last measurement found
         step = max_abs(q - self._prev) if self._prev is not None else 0.0
-        self._limit_clearance -= step
-        if self._limit_clearance <= 0.0:
-            margin = np.minimum(q - self._lo, self._hi - q)
-            self._limit_clearance = float(margin.min())
-            if not self._limit_clearance >= -1e-6:
-                j = int(np.argmin(margin))
-                return f"joint{j + 1} at {q[j]:.4f} rad is beyond its position limits"
+        if self._limit_clearance.spend(step) and not self._limit_clearance.measure(q) >= -1e-6:
+            return self._beyond_limits(q)
         if step > self._vmin:
             over = np.abs(q - self._prev) > self._vmax
             if over.any():
@@ -58,12 +53,10 @@ class SafetyMonitor:
         self._prev = q
         w = state.wrench
         if w is not None:
-            f0, f1, f2, t0, t1, t2 = w.tolist()
-            ff, tt = f0 * f0 + f1 * f1 + f2 * f2, t0 * t0 + t1 * t1 + t2 * t2
-            if not (ff <= self._f2 and tt <= self._t2):          # a NaN reading stops too
-                fn, tn = math.sqrt(ff), math.sqrt(tt)
-                return (f"F/T magnitude {fn:.1f} N / {tn:.2f} Nm over {self.limits.max_force} N / "
-                        f"{self.limits.max_torque} Nm")
+            ok, ff, tt = wrench_within(w, self._f2, self._t2)      # a NaN reading stops too
+            if not ok:
+                return (f"F/T magnitude {math.sqrt(ff):.1f} N / {math.sqrt(tt):.2f} Nm over "
+                        f"{self.limits.max_force} N / {self.limits.max_torque} Nm")
         self._count += 1
         if self._tip is not None and self._box is not None and self._count % self.limits.workspace_every == 0:
             p = self._tip(q)
@@ -71,3 +64,10 @@ class SafetyMonitor:
             if np.any(p < self._box[0] - m) or np.any(p > self._box[1] + m):
                 return f"tool tip {np.round(p, 3).tolist()} m left the class workspace by more than {m} m"
         return None
+
+    def _beyond_limits(self, q: np.ndarray) -> str:
+        lo, hi = self._limits[:, 0], self._limits[:, 1]
+        margin = np.minimum(q - lo, hi - q)
+        j = int(np.argmin(np.where(np.isnan(margin), -np.inf, margin)))
+        return f"joint{j + 1} at {q[j]:.4f} rad is beyond its position limits"
+

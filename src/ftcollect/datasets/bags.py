@@ -28,9 +28,8 @@ ends one segment (episode) and starts the next.
 
 from __future__ import annotations
 
-import tomllib
 from collections import Counter
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +38,7 @@ from rosbags.highlevel import AnyReader
 
 from ftcollect.errors import MappingError
 from ftcollect.schemas import typestore
+from ftcollect.tomlfile import from_table, read_toml
 
 
 
@@ -63,22 +63,11 @@ class TopicMapping:
 
     @classmethod
     def load(cls, path: str | Path) -> TopicMapping:
-        try:
-            raw = tomllib.loads(Path(path).read_text())
-        except OSError as exc:
-            raise MappingError(f"cannot read mapping {path}: {exc.strerror}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise MappingError(f"mapping {path} is not valid TOML: {exc}") from exc
-        return cls.from_dict(raw)
+        return cls.from_dict(read_toml(path, MappingError, "mapping"), f"mapping {path}")
 
     @classmethod
-    def from_dict(cls, raw: dict) -> TopicMapping:
-        known = {f.name for f in fields(cls)}
-        unknown = set(raw) - known
-        if unknown:
-            raise MappingError(f"unknown mapping keys {sorted(unknown)}; keys: {sorted(known)}")
-        values: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()}
-        m = cls(**values)
+    def from_dict(cls, raw: dict, where: str = "mapping") -> TopicMapping:
+        m = from_table(cls, raw, MappingError, where)
         if m.stamps not in ("header", "log"):
             raise MappingError(f"stamps must be 'header' or 'log', got {m.stamps!r}")
         return m

@@ -10,13 +10,11 @@ would have to be told. ~15 us per period against ~60 us for the analytic solve +
 
 from __future__ import annotations
 
-import operator
-
 import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dposv
 
-from ftcollect.floats import max_abs
+from ftcollect.kernels import max_abs, within_box
 from ftcollect.planners.numeric_ik import IKError
 from ftcollect.robots.model import RobotModel
 
@@ -70,8 +68,7 @@ class DifferentialIK:
             if info != 0:
                 raise IKError("the commanded pose is at a singularity of the arm")
             q += jac.T @ x
-        values = q.tolist()
-        if any(map(operator.lt, values, self._lo_list)) or any(map(operator.gt, values, self._hi_list)):
-            j = int(np.flatnonzero((q < self._lo) | (q > self._hi))[0])
+        if not within_box(q.tolist(), self._lo_list, self._hi_list):
+            j = int(np.flatnonzero(~((q >= self._lo) & (q <= self._hi)))[0])
             raise IKError(f"the commanded pose needs joint{j + 1} at {q[j]:.4f} rad, beyond its limits")
         return q

@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
@@ -29,6 +28,7 @@ from ftcollect.planners.numeric_ik import IKError
 from ftcollect.planners.opw import Branch
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import Hole, Plate, SceneConfig, ToolName, data_path, fixture_from_dict
+from ftcollect.tomlfile import check_keys, read_toml
 
 
 
@@ -85,11 +85,7 @@ def parse_ik_classes(raw: Mapping, where: str = "IK class file") -> dict[int, IK
     out: dict[int, IKClass] = {}
     for k, entry in enumerate(entries):
         at = f"{where}, class #{k + 1}"
-        unknown = set(entry) - _KEYS
-        missing = _KEYS - {"plate", "holes"} - set(entry)
-        if unknown or missing:
-            raise IKClassError(f"{at}: unknown keys {sorted(unknown)}, missing keys {sorted(missing)}; "
-                               f"keys: {sorted(_KEYS)}")
+        check_keys(entry, _KEYS, IKClassError, at, required=_KEYS - {"plate", "holes"})
         try:
             branch = Branch.parse(str(entry["branch"]))
         except IKError as exc:
@@ -104,8 +100,8 @@ def parse_ik_classes(raw: Mapping, where: str = "IK class file") -> dict[int, IK
                 id=int(entry["id"]), name=str(entry["name"]), branch=branch,
                 nominal=_vector(entry, "nominal", 6, at), box_min=box_min, box_max=box_max,
                 rpy_min=np.radians([a[0] for a in angles]), rpy_max=np.radians([a[1] for a in angles]),
-                plate=None if plate is None else fixture_from_dict(Plate, plate),
-                holes=tuple(fixture_from_dict(Hole, h) for h in entry.get("holes", [])))
+                plate=None if plate is None else fixture_from_dict(Plate, plate, at),
+                holes=tuple(fixture_from_dict(Hole, h, at) for h in entry.get("holes", [])))
         except (TypeError, RobotDescriptionError) as exc:
             raise IKClassError(f"{at}: bad plate or hole entry: {exc}") from exc
         if ik_class.id in out:
@@ -116,20 +112,9 @@ def parse_ik_classes(raw: Mapping, where: str = "IK class file") -> dict[int, IK
 
 def load_ik_classes(path: str | os.PathLike | None = None, robot: str = "vs060") -> dict[int, IKClass]:
     """The classes of a file, or the robot's default classes."""
-    if path is None:
-        text, where = data_path(robot, "ik_classes.toml").read_text(), f"{robot}/ik_classes.toml"
-    else:
-        try:
-            with open(path, encoding="utf-8") as f:
-                text = f.read()
-        except OSError as exc:
-            raise IKClassError(f"cannot read IK class file {path}: {exc.strerror}") from exc
-        where = str(path)
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise IKClassError(f"{where} is not valid TOML: {exc}") from exc
-    return parse_ik_classes(raw, where)
+    source = data_path(robot, "ik_classes.toml") if path is None else path
+    where = f"{robot}/ik_classes.toml" if path is None else str(path)
+    return parse_ik_classes(read_toml(source, IKClassError, "IK class file"), where)
 
 
 def get_class(classes: Mapping[int, IKClass], class_id: int) -> IKClass:

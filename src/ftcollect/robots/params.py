@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 
 import numpy as np
 
 from ftcollect.errors import RobotDescriptionError
 from ftcollect.robots.scene import data_path
+from ftcollect.tomlfile import read_toml
 
 
 def _read_toml(*parts: str) -> dict:
@@ -17,10 +17,7 @@ def _read_toml(*parts: str) -> dict:
         raise RobotDescriptionError(
             f"parameter file {'/'.join(parts)} is missing; robots ship as directories under "
             "ftcollect/robots/ with params.toml beside the MJCF")
-    try:
-        return tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotDescriptionError(f"{'/'.join(parts)} is not valid TOML: {exc}") from exc
+    return read_toml(path, RobotDescriptionError, "parameter file")
 
 
 def _vec(table: dict, key: str, n: int, where: str) -> np.ndarray:

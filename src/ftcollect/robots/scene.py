@@ -15,19 +15,19 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 import xml.etree.ElementTree as ET
-import dataclasses
 from dataclasses import dataclass, field
 from importlib import resources
 from collections.abc import Mapping
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from ftcollect.errors import RobotDescriptionError
+from ftcollect.tomlfile import check_keys, from_table, read_toml
 
 ToolName = Literal["sphere50", "pin20"]
 FixtureKind = Literal["table", "plate", "hole"]
 TOOLS: tuple[str, ...] = ("sphere50", "pin20")
+F = TypeVar("F", "Table", "Plate", "Hole")
 
 
 @dataclass(frozen=True)
@@ -120,43 +120,27 @@ class SceneConfig:
     @classmethod
     def load(cls, path: str | os.PathLike) -> SceneConfig:
         """Read a scene from a TOML file with the keys of `from_dict` (e.g. [plate] pos = [...])."""
-        try:
-            with open(path, "rb") as f:
-                raw = tomllib.load(f)
-        except OSError as exc:
-            raise RobotDescriptionError(f"cannot read scene file {path}: {exc.strerror}") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise RobotDescriptionError(f"scene file {path} is not valid TOML: {exc}") from exc
-        return cls.from_dict(raw)
+        return cls.from_dict(read_toml(path, RobotDescriptionError, "scene file"), f"scene file {path}")
 
     @classmethod
-    def from_dict(cls, raw: dict) -> SceneConfig:
+    def from_dict(cls, raw: dict, where: str = "scene") -> SceneConfig:
         """Build from a mapping as read from TOML: {tool, ft_sensor, table, plate, holes}."""
-        known = {"robot", "tool", "ft_sensor", "table", "plate", "holes"}
-        unknown = set(raw) - known
-        if unknown:
-            raise RobotDescriptionError(
-                f"unknown scene keys {sorted(unknown)}; known keys: {sorted(known)}")
+        check_keys(raw, {"robot", "tool", "ft_sensor", "table", "plate", "holes"}, RobotDescriptionError, where)
         table = raw.get("table", {})
         plate = raw.get("plate")
         return cls(
             robot=raw.get("robot", "vs060"),
             tool=raw.get("tool", "sphere50"),
             ft_sensor=bool(raw.get("ft_sensor", True)),
-            table=None if table is False else fixture_from_dict(Table, table),
-            plate=None if plate in (None, False) else fixture_from_dict(Plate, plate),
-            holes=tuple(fixture_from_dict(Hole, h) for h in raw.get("holes", ())),
+            table=None if table is False else fixture_from_dict(Table, table, where),
+            plate=None if plate in (None, False) else fixture_from_dict(Plate, plate, where),
+            holes=tuple(fixture_from_dict(Hole, h, where) for h in raw.get("holes", ())),
         )
 
 
-def fixture_from_dict(kind: type, raw: Mapping[str, Any]) -> Any:
+def fixture_from_dict(kind: type[F], raw: Mapping[str, Any], where: str = "") -> F:
     """A Table, Plate or Hole from a mapping as read from TOML (lists become tuples)."""
-    names = {f.name for f in dataclasses.fields(kind)}
-    unknown = set(raw) - names
-    if unknown:
-        raise RobotDescriptionError(
-            f"unknown {kind.__name__.lower()} keys {sorted(unknown)}; known keys: {sorted(names)}")
-    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    return from_table(kind, raw, RobotDescriptionError, f"{where}[{kind.__name__.lower()}]")
 
 
 def data_path(*parts: str):

@@ -28,6 +28,8 @@ import copy
 import mujoco
 import numpy as np
 
+from ftcollect.kernels import LimitClearance
+
 _CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 _CONSTRAINT = int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
 OFF, PAIRS, ALL = 0, 1, 2
@@ -55,9 +57,8 @@ class ConstraintSleep:
         ids = np.arange(m.ngeom)
         self._tool = np.isin(ids, tool_geoms)
         self._fixture = np.isin(ids, fixture_geoms)
-        self._lo, self._hi = position_limits[:, 0].copy(), position_limits[:, 1].copy()
         self._clearance = 0.0          # m the sleeping geom pairs may still close
-        self._limit_clearance = 0.0    # rad the nearest joint may still move toward a limit
+        self._limit_clearance = LimitClearance(position_limits)
         self.mode = ALL
         self.awake_periods = 0         # periods with collision detection on
         self._constraint_off = False
@@ -75,12 +76,14 @@ class ConstraintSleep:
         if self.mode != OFF:
             self.awake_periods += 1
             return
+        # no joint can reach a limit in the coming period: the constraint stage can sleep
         turn = float(speed.max()) * self._angle_per_speed
-        if self._limit_clearance <= turn:
-            q = self._qpos
-            self._limit_clearance = float(np.minimum(q - self._lo, self._hi - q).min())
-        if self._limit_clearance > turn:
-            self._limit_clearance -= turn
+        limits = self._limit_clearance
+        clear = not limits.spend(turn)
+        if not clear:
+            limits.measure(self._qpos)
+            clear = not limits.spend(turn)
+        if clear:
             if not self._constraint_off:
                 self._m.opt.disableflags |= _CONSTRAINT
                 self._constraint_off = True
@@ -120,7 +123,7 @@ class ConstraintSleep:
             if self._constraint_off:
                 m.opt.disableflags &= ~_CONSTRAINT
                 self._constraint_off = False
-                self._limit_clearance = 0.0
+                self._limit_clearance.reset()
         dynamic = mode == ALL
         for name, saved in self._collision_bits.items():
             getattr(m, name)[:] = saved if dynamic else 0

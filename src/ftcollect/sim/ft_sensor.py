@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftcollect.floats import max_abs
+from ftcollect.kernels import max_abs
 from ftcollect.robots.params import FTSensorParams
 
 

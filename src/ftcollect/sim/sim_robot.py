@@ -24,7 +24,7 @@ import mujoco
 import numpy as np
 
 from ftcollect.errors import RobotStateError, SetpointError, SimulationError
-from ftcollect.floats import max_abs
+from ftcollect.kernels import LimitClearance, max_abs
 from ftcollect.robot import RobotState
 from ftcollect.robots.model import RobotModel
 from ftcollect.sim.constraint_sleep import ConstraintSleep
@@ -105,6 +105,7 @@ class SimRobot:
         self.position_limits = model.position_limits
         self.velocity_limits = model.params.velocity_limit
         self._min_velocity_limit = float(self.velocity_limits.min())
+        self._limit_clearance = LimitClearance(self.position_limits)
         self._lo = self.position_limits[:, 0].copy()
         self._hi = self.position_limits[:, 1].copy()
         self._shape = (model.nq,)
@@ -129,8 +130,6 @@ class SimRobot:
         self._tool = model.tool_body
         self._tool_root = m.body_rootid[model.tool_body]
         self._tool_geoms = model.tool_geoms
-        self._is_tool_geom = np.zeros(model.mj.ngeom, dtype=bool)
-        self._is_tool_geom[model.tool_geoms] = True
         self._ft_site = model.ft_site
         self._tip_site = model.tool_tip_site if model.tool_tip_site is not None else None
         self._hand_force: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -179,7 +178,7 @@ class SimRobot:
         self._slope = self._zeros
         self._qd_ff = self._zeros
         self._q_target = self._q_cmd
-        self._limit_clearance = 0.0              # measure at the first setpoint
+        self._limit_clearance.reset()            # measure at the first setpoint
         self._pending = False
         self._hand_on = False
         self._hand_force = None
@@ -214,12 +213,11 @@ class SimRobot:
         if not speed <= self._min_velocity_limit:
             self._check_position(q, "setpoint")
             self._check_velocity(slope, "setpoint step")
-        # position limits: the last full check's clearance, spent by each setpoint's largest
-        # joint step, is checked again when used up (exact: no joint can cross unnoticed)
-        self._limit_clearance -= speed * self.control_period
-        if not self._limit_clearance > 0.0:
+        # position limits: checked in full only when the setpoints' largest joint steps have
+        # used up the clearance the last full check found
+        if self._limit_clearance.spend(speed * self.control_period):
             self._check_position(q, "setpoint")
-            self._limit_clearance = float(np.minimum(q - self._lo, self._hi - q).min())
+            self._limit_clearance.measure(q)
         if velocity is not None:
             qd = np.asarray(velocity, dtype=float)
             if qd.shape != self._shape:

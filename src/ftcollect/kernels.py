@@ -1,0 +1,108 @@
+"""The per-period kernels: the few computations every control period makes on a handful of
+floats (a joint vector, a wrench, a tip position), written for speed, each beside a plain
+numpy reference that says what it computes (tests/test_kernels.py holds them equal).
+
+Why they are not written plainly: a numpy call on six values costs a fixed ~0.7 us whatever
+the size, and a simulated period is ~100 us, so the ten or so reductions a period makes
+in numpy would cost ~5 % of a collection. In Python floats the same costs about half. Each
+kernel keeps numpy's NaN semantics where a limit check relies on them: a NaN must fail a
+check, never pass as a small number.
+
+`LimitClearance` is the one implementation of the joint-limit clearance budget that the
+simulated robot's setpoint check, the safety monitor and the constraint sleep share.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def max_abs(values: np.ndarray) -> float:
+    """max |v| of a small 1-D array; NaN when any value is NaN (as max_abs_reference)."""
+    v = values.tolist()
+    m = max(map(abs, v))
+    s = sum(v)                       # NaN when any value is (or when inf meets -inf)
+    if s == s:
+        return m
+    return math.nan if any(x != x for x in v) else m
+
+
+def max_abs_reference(values: np.ndarray) -> float:
+    return float(np.abs(values).max())
+
+
+def within_box(p: list[float], lo: list[float], hi: list[float]) -> bool:
+    """lo <= p <= hi in every coordinate (False for a NaN); the arguments as float lists."""
+    return all(a <= v <= b for v, a, b in zip(p, lo, hi))
+
+
+def within_box_reference(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    return bool(np.all((p >= lo) & (p <= hi)))
+
+
+def clip_halves(a: np.ndarray, linear: float, angular: float) -> None:
+    """Scale the linear and the angular half of a twist or offset `a` (6,) in place so that
+    their norms are at most `linear` and `angular` (as clip_halves_reference)."""
+    x0, x1, x2, r0, r1, r2 = a.tolist()
+    n = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    if n > linear:
+        a[:3] *= linear / n
+    n = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    if n > angular:
+        a[3:] *= angular / n
+
+
+def clip_halves_reference(a: np.ndarray, linear: float, angular: float) -> None:
+    for half, bound in ((slice(0, 3), linear), (slice(3, 6), angular)):
+        n = np.linalg.norm(a[half])
+        if n > bound:
+            a[half] *= bound / n
+
+
+def wrench_within(w: np.ndarray, max_force_sq: float, max_torque_sq: float) -> tuple[bool, float, float]:
+    """(|f|^2 <= max_force_sq and |t|^2 <= max_torque_sq, |f|^2, |t|^2) of a wrench (6,);
+    a NaN fails."""
+    f0, f1, f2, t0, t1, t2 = w.tolist()
+    ff, tt = f0 * f0 + f1 * f1 + f2 * f2, t0 * t0 + t1 * t1 + t2 * t2
+    return ff <= max_force_sq and tt <= max_torque_sq, ff, tt
+
+
+def wrench_within_reference(w: np.ndarray, max_force_sq: float, max_torque_sq: float) -> tuple[bool, float, float]:
+    ff, tt = float(np.dot(w[:3], w[:3])), float(np.dot(w[3:], w[3:]))
+    return bool(ff <= max_force_sq and tt <= max_torque_sq), ff, tt
+
+
+class LimitClearance:
+    """How far (rad) every joint still is from its position limits, at least, measured in
+    full only when the joint travel since the last measurement may have used it up.
+
+    `spend(travel)` takes a bound on the largest joint move since the last call (or of the
+    coming period) off the clearance and says whether it is used up; then `measure(q)`
+    takes it anew. No joint can cross a limit unnoticed: it would have to move further than
+    the clearance, which the moves spent first. A NaN move or position uses it up.
+    """
+
+    def __init__(self, position_limits: np.ndarray) -> None:
+        self._lo = np.array(position_limits[:, 0], dtype=float)
+        self._hi = np.array(position_limits[:, 1], dtype=float)
+        self.left = 0.0                  # used up: the first spend() asks for a measurement
+
+    def reset(self) -> None:
+        """Forget the clearance: the next spend() asks for a measurement."""
+        self.left = 0.0
+
+    def spend(self, travel: float) -> bool:
+        """Take `travel` rad off; True when the clearance is used up (measure again)."""
+        self.left -= travel
+        return not self.left > 0.0
+
+    def measure(self, q: np.ndarray) -> float:
+        """The clearance at q (negative beyond a limit, NaN for a NaN position)."""
+        self.left = float(np.minimum(q - self._lo, self._hi - q).min())
+        return self.left
+
+    def reference(self, q: np.ndarray) -> float:
+        """What `measure` gives, joint by joint: the nearest limit's distance."""
+        return min(min(float(v - a), float(b - v)) for v, a, b in zip(q, self._lo, self._hi))
