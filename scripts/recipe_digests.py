@@ -4,6 +4,10 @@ bit for bit.
     python scripts/recipe_digests.py --out digests.json            # at one commit
     python scripts/recipe_digests.py --out after.json --compare digests.json   # at another
 
+Each log has two digests: of the whole file, and of its messages alone (topic, times,
+sequence and payload of each, in file order), which stay the same when only the metadata
+record changes (a config field renamed or added).
+
 The same seed gives the same bytes only on the same machine with the same library versions
 (see README, "Reproducibility"): run both commits here, one after the other. The runs go
 through the `ftcollect` command in a subprocess (`python -m ftcollect.cli`), so a checkout
@@ -75,12 +79,14 @@ def main() -> None:
     Path(args.out).write_text(json.dumps(got, indent=2, sort_keys=True) + "\n")
     if args.compare:
         want = json.loads(Path(args.compare).read_text())
-        differ = [f"{run}/{log}" for run in got for log in sorted(set(got[run]) | set(want.get(run, {})))
-                  if got[run].get(log) != want.get(run, {}).get(log)]
-        total = sum(len(v) for v in got.values())
-        print(f"{total - len(differ)} of {total} logs identical" + (f"; differ: {', '.join(differ)}" if differ else ""))
-        sys.exit(1 if differ else 0)
-
+        keys = [(run, key) for run in got for key in sorted(set(got[run]) | set(want.get(run, {})))]
+        for kind, pick in (("logs", lambda k: not k.endswith(" messages")), ("message streams", lambda k: k.endswith(" messages"))):
+            chosen = [(run, key) for run, key in keys if pick(key)]
+            differ = [f"{run}/{key.removesuffix(' messages')}" for run, key in chosen
+                      if got[run].get(key) != want.get(run, {}).get(key)]
+            print(f"{len(chosen) - len(differ)} of {len(chosen)} {kind} identical"
+                  + (f"; differ: {', '.join(differ)}" if differ else ""))
+        sys.exit(0 if all(got[run].get(key) == want.get(run, {}).get(key) for run, key in keys) else 1)
 
 if __name__ == "__main__":
     main()

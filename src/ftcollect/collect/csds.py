@@ -58,10 +58,12 @@ class CsdsConfig(RecipeConfig):
     contact_threshold: float = 1.0     # N of normal force that means contact
     approach_timeout_s: float = 8.0
     plate_margin: float = 0.03         # m kept from the plate's edges
-    speed_fraction: float = 0.1        # of the velocity/acceleration limits, free motions
-    still_s: float = 1.0               # recorded hands-off hold at the start: the F/T tare
     gains: AdmittanceGains = AdmittanceGains()
     contact_ceiling: float = 80.0      # N: the safety monitor stops beyond this F/T magnitude
+
+    def safety_limits(self) -> SafetyLimits:
+        """The monitor stops beyond the contact ceiling too."""
+        return SafetyLimits(**{**asdict(self.safety), "max_force": min(self.safety.max_force, self.contact_ceiling)})
 
     def __post_init__(self) -> None:
         lo, hi = self.force_range
@@ -177,12 +179,11 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     checker = CollisionChecker(model)
     planner = JointPlanner(checker)
     limits = JointLimits.low_speed(model.params, cfg.speed_fraction)
-    approach_limits = JointLimits.low_speed(model.params, min(1.0, 3 * cfg.speed_fraction))
+    approach_limits = JointLimits.low_speed(model.params, cfg.approach_speed_fraction)
     ik = ArmIK(model)
     rng = np.random.default_rng(spec.seed)
     contacts = _Contacts(cfg, c, plane, ik, model.tool.radius, rng)
-    safety = SafetyLimits(**{**asdict(cfg.safety), "max_force": min(cfg.safety.max_force, cfg.contact_ceiling)})
-    monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, safety,
+    monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, cfg.safety_limits(),
                             tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
     path = log_path(out_dir, "csds", cfg, spec)
     counts = {"contacts": 0, "no_contact": 0, "references": 0}

@@ -87,6 +87,18 @@ class RecipeConfig:
     tool: ToolName = "sphere50"
     classes_file: str | None = None    # the IK class file; None: the robot's
     safety: SafetyLimits = field(default_factory=SafetyLimits)
+    speed_fraction: float = 0.1        # of the robot's velocity/acceleration limits, recorded moves
+    # of the limits, the unrecorded move to the start; None: 3x speed_fraction, at most 1
+    approach_fraction: float | None = None
+    still_s: float = 1.0               # s of the recorded hands-off hold at the start: the F/T tare
+
+    @property
+    def approach_speed_fraction(self) -> float:
+        return min(1.0, 3 * self.speed_fraction) if self.approach_fraction is None else self.approach_fraction
+
+    def safety_limits(self) -> SafetyLimits:
+        """What the safety monitor of an episode stops at."""
+        return self.safety
 
 
 @dataclass(frozen=True)

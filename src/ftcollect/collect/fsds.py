@@ -31,9 +31,7 @@ from ftcollect.robots.model import RobotModel
 
 @dataclass(frozen=True)
 class FsdsConfig(RecipeConfig):
-    speed_fraction: float = 0.1        # of the robot's velocity/acceleration limits
     pushes: bool = True
-    still_seconds: float = 1.0         # recorded hands-off hold at the start: the F/T tare
 
 
 def episode_specs(config: FsdsConfig) -> list[EpisodeSpec]:
@@ -65,7 +63,7 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     planner = JointPlanner(checker)
     limits = JointLimits.low_speed(model.params, config.speed_fraction)
     # the approach to the class region is not recorded: it may go faster
-    approach = JointLimits.low_speed(model.params, min(1.0, 3 * config.speed_fraction))
+    approach = JointLimits.low_speed(model.params, config.approach_speed_fraction)
     ik = ArmIK(model)
     monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, config.control_period,
                             config.safety, tip_position=lambda q: ik.forward(q)[1],
@@ -99,8 +97,8 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             TickLoop(robot).run(zip(*next(moves)))           # to the class region, unrecorded
             log.event(stamp_ns(loop.state.stamp), "fsds_start", ik_class=config.ik_class, episode=spec.index)
             # a still, hands-off hold first: what the converter tares the F/T sensor on
-            if config.still_seconds > 0:
-                hold_still(loop, model, loop.state.position, config.still_seconds, config.control_period,
+            if config.still_s > 0:
+                hold_still(loop, model, loop.state.position, config.still_s, config.control_period,
                            spec.frames)
             if config.pushes:
                 operator.push_randomly(spec.seed)

@@ -37,7 +37,7 @@ GUIDING = AdmittanceGains(mass=(2.0,) * 3 + (0.02,) * 3, damping=(250.0,) * 3 + 
 class HgdsConfig(RecipeConfig):
     orientation: bool = False          # comply in orientation too (a twisting hand turns the wrist)
     gains: AdmittanceGains = GUIDING
-    still_s: float = 1.0
+    approach_fraction: float | None = 0.3
 
 
 def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
@@ -64,7 +64,7 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 plan = JointPlanner(CollisionChecker(model)).plan(robot.read_state().position, goal, seed=spec.seed)
             except PlanningError as exc:
                 raise IKError(f"cannot reach the nominal posture of IK class {c.id}: {exc}") from exc
-            traj = time_parametrize(plan.waypoints, JointLimits.low_speed(model.params, 0.3), dt)
+            traj = time_parametrize(plan.waypoints, JointLimits.low_speed(model.params, cfg.approach_speed_fraction), dt)
             TickLoop(robot).run(zip(traj.q, traj.qd))                        # not recorded
             segments += 1
             log.event(stamp_ns(loop.state.stamp), "hgds_start", ik_class=cfg.ik_class, episode=spec.index)

@@ -88,8 +88,7 @@ class PidsConfig(RecipeConfig):
     descend: AdmittanceGains = DESCEND
     align: AdmittanceGains = ALIGN
     insert: AdmittanceGains = INSERT
-    speed_fraction: float = 0.1
-    still_s: float = 1.0
+    approach_fraction: float | None = 0.1    # as slowly as it moves: the start is 2 cm above a hole
 
 
 def _class_with_holes(config: PidsConfig) -> IKClass:
