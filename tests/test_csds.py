@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from ftcollect.cli import main
 from ftcollect.collect.csds import CsdsConfig, Plane
-from ftcollect.collect.episodes import RecipeError
+from ftcollect.errors import RecipeError
 from ftcollect.control.admittance import Admittance, AdmittanceGains, ForceController
 from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.logfile import read_log

@@ -6,7 +6,7 @@ import numpy as np
 from mcap.reader import make_reader
 
 from ftcollect.logfile import LogWriter
-from ftcollect.collect.runner import TickLoop
+from ftcollect.collect.tick_loop import TickLoop
 from ftcollect.control.safety import SafetyLimits, SafetyMonitor
 from ftcollect.sim import GuidingHand, SimRobot
 

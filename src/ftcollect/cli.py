@@ -111,28 +111,33 @@ def _parse_duration(text: str) -> float:
         raise click.BadParameter(f"{text!r} is not a duration like 90s, 10m or 2h") from exc
 
 
-def _recipe_options(tool: str):
-    """The options every collection recipe takes."""
+def _options(*options):
+    """Apply click options in the order given (the first is the first in --help)."""
     def wrap(f):
-        for opt in reversed([
-            click.option("--ik-class", type=int, required=True, help="IK class id (see the class file)."),
-            click.option("--duration", default=None, help="Robot time to record, e.g. 10m, 90s, 2h."),
-            click.option("--frames", type=click.IntRange(min=1), default=None,
-                         help="Frames to record (instead of --duration)."),
-            click.option("--episode", "episode_s", default="60s", show_default=True,
-                         help="Length of one episode (one log)."),
-            click.option("--seed", type=int, default=0, show_default=True),
-            click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True),
-            click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True),
-            click.option("--control-rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True,
-                         help="Hz"),
-            click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default=tool, show_default=True),
-            click.option("--classes", "classes_file", type=click.Path(dir_okay=False), default=None,
-                         help="IK class file (default: the robot's)."),
-        ]):
-            f = opt(f)
+        for option in reversed(options):
+            f = option(f)
         return f
     return wrap
+
+
+def _recipe_options(tool: str):
+    """The options every collection recipe takes."""
+    return _options(
+        click.option("--ik-class", type=int, required=True, help="IK class id (see the class file)."),
+        click.option("--duration", default=None, help="Robot time to record, e.g. 10m, 90s, 2h."),
+        click.option("--frames", type=click.IntRange(min=1), default=None,
+                     help="Frames to record (instead of --duration)."),
+        click.option("--episode", "episode_s", default="60s", show_default=True,
+                     help="Length of one episode (one log)."),
+        click.option("--seed", type=int, default=0, show_default=True),
+        click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True),
+        click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True),
+        click.option("--control-rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True,
+                     help="Hz"),
+        click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default=tool, show_default=True),
+        click.option("--classes", "classes_file", type=click.Path(dir_okay=False), default=None,
+                     help="IK class file (default: the robot's)."),
+    )
 
 
 def _frames(duration: str | None, frames: int | None, episode_s: str, control_rate: float) -> tuple[float, int, int]:
@@ -171,7 +176,7 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
 def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any], **options: Any) -> None:
     """A recipe's config from the options every recipe takes (`common`) and its own, run on
     the simulator with a progress bar, and what it did printed."""
-    from ftcollect.collect.episodes import episode_specs
+    from ftcollect.collect.episode import episode_specs
     from ftcollect.sim.backend import sim_backend
 
     c = common
@@ -383,14 +388,6 @@ _train_options = [
 ]
 
 
-def _with(options):
-    def wrap(f):
-        for option in reversed(options):
-            f = option(f)
-        return f
-    return wrap
-
-
 def _report(result) -> None:
     best = result.curve[result.best_epoch - 1]
     how = "closed-form fit" if result.sweep else f"best epoch {result.best_epoch}"
@@ -400,7 +397,7 @@ def _report(result) -> None:
 
 
 @main.command("train")
-@_with(_train_options)
+@_options(*_train_options)
 @click.option("--model", "kind", type=click.Choice(["mlp", "lstm", "cnn", "linear"]), default="mlp",
               show_default=True, help="A network of the paper, or linear: the identified-model baseline "
                                       "(ridge regression on physics-shaped features, fitted in closed form).")
@@ -434,7 +431,7 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
 @main.command("finetune")
 @click.option("--from", "base", required=True, type=click.Path(exists=True, file_okay=False),
               help="Run directory of the base model.")
-@_with(_train_options)
+@_options(*_train_options)
 @click.option("--base-share", type=click.FloatRange(0, 1), default=0.0, show_default=True,
               help="Share of the base model's training data mixed into fine-tuning.")
 def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience, device, out,

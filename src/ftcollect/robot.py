@@ -20,9 +20,13 @@ The tick, as every recipe runs it::
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ftcollect.robots.model import RobotModel
+    from ftcollect.robots.scene import SceneConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,3 +101,14 @@ class Operator(Protocol):
 
     def hands_off(self) -> None:
         """Stop touching the robot."""
+
+
+class Backend(Protocol):
+    """What builds the Robot and Operator a recipe's episode drives: given the episode's
+    scene, seed and control period, the scene's RobotModel (the kinematics and collision
+    model the recipe plans with), a Robot on it, not yet connected, and the Operator beside
+    it. A module-level function, so that worker processes receive it by name; the
+    simulator's is `ftcollect.sim.backend.sim_backend`."""
+
+    def __call__(self, scene: SceneConfig, seed: int, control_period: float) -> tuple[RobotModel, Robot, Operator]:
+        ...

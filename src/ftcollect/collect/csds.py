@@ -19,28 +19,26 @@ frame with phase events on /events. Runs on any Robot + Operator pair a backend 
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
-from ftcollect.collect.episodes import (Backend, EpisodeResult, EpisodeSpec, RecipeConfig, RecipeError,
-                                        RunSummary, collect, hold_still, log_metadata, log_path, move_planned)
-from ftcollect.logfile import LogWriter
-from ftcollect.collect.runner import TickLoop, stamp_ns
+from ftcollect.collect.config import RecipeConfig
+from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec
+from ftcollect.collect.phases.force import ContactCycle, RandomForce, hold, lift_off, press, slide
+from ftcollect.collect.phases.moves import approach, hold_still, move
+from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import AdmittanceGains, ForceController
-from ftcollect.control.safety import SafetyLimits, SafetyMonitor
-from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, IKError, JointLimits, JointPlanner,
-                                get_class, load_ik_classes)
-from ftcollect.robot import GroundTruth
+from ftcollect.control.safety import SafetyLimits
+from ftcollect.errors import IKError, RecipeError
+from ftcollect.planners import ArmIK, IKClass, get_class, load_ik_classes
+from ftcollect.robot import Backend
 from ftcollect.robots.scene import ToolName
 
 NORMAL = 2                                     # the contact frame's z: into the plate
 PRESS = (False, False, True, False, False, False)
-FREE = (False,) * 6
 
 
 @dataclass(frozen=True)
@@ -155,152 +153,64 @@ class _Contacts:
         raise RecipeError(f"no reachable contact pose on the plate of IK class {self.c.id} in 200 draws")
 
 
-@dataclass
-class _Nominal:
-    """The nominal tool position of a contact cycle and where the cycle is."""
-
-    p: np.ndarray                 # (3,) m, base frame
-    contact: bool = False
-    k: int = 0                    # frames since the cycle's first reference
-
-
 def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
-    """One episode: approach the plate region (not recorded), tare, then contact cycles."""
-    begin = time.perf_counter()
-    cfg = config
-    c = get_class(load_ik_classes(cfg.classes_file), cfg.ik_class)
+    """One episode: above the first contact point (not recorded), the still hold (the F/T
+    tare), then contact cycles until spec.frames are recorded."""
+    cfg, c = config, get_class(load_ik_classes(config.classes_file), config.ik_class)
     plane = Plane.of(c, cfg.plate_margin)
     # the pin stays over the plate (points plate_margin inside its edges): its contacts are
     # computed against the plate's top plane (Plate.contact)
-    model, robot, operator = backend(c.scene(cfg.tool, holes=False, plate_contact="plane"), spec.seed,
-                                     cfg.control_period)
-    operator.hands_off()
-    dt = cfg.control_period
-    checker = CollisionChecker(model)
-    planner = JointPlanner(checker)
-    limits = JointLimits.low_speed(model.params, cfg.speed_fraction)
-    approach_limits = JointLimits.low_speed(model.params, cfg.approach_speed_fraction)
-    ik = ArmIK(model)
-    rng = np.random.default_rng(spec.seed)
-    contacts = _Contacts(cfg, c, plane, ik, model.tool.radius, rng)
-    monitor = SafetyMonitor(model.position_limits, model.params.velocity_limit, dt, cfg.safety_limits(),
-                            tip_position=lambda q: ik.forward(q)[1], box=(c.box_min, c.box_max))
-    path = log_path(out_dir, "csds", cfg, spec)
-    counts = {"contacts": 0, "no_contact": 0, "references": 0}
-    segments = failures = 0
-    stop: str | None = None
-    redraw = max(1, int(round(cfg.redraw_s / dt)))
-    with robot, LogWriter(path, log_metadata("csds", cfg, spec, model, reference_frame="plate_contact"), model.joint_names,
-                          with_truth=isinstance(robot, GroundTruth), with_reference=True,
-                          reference_frame="plate_contact") as log:
-        reference = np.zeros(6)             # what the tool should apply, contact frame
-        loop = TickLoop(robot, monitor, log, reference)
-
-        def move_to(q_goal: np.ndarray, lim: JointLimits, record: bool) -> bool:
-            nonlocal segments, failures
-            ok = move_planned(loop, planner, q_goal, lim, dt, int(rng.integers(2 ** 31)), record=record,
-                              limit=spec.frames)
-            segments, failures = segments + ok, failures + (not ok)
-            return ok
-
-        try:
-            uv, uv_next, rot, q_above = contacts.next(None, np.asarray(c.nominal))
-            if not move_to(q_above, approach_limits, record=False):
-                raise RecipeError("cannot plan from the start to the first contact point")
-            log.event(stamp_ns(loop.state.stamp), "csds_start", ik_class=cfg.ik_class, episode=spec.index)
-            source = hold_still(loop, model, loop.state.position, cfg.still_s, dt, spec.frames)
-            fc = ForceController(model, source, cfg.gains, dt, selection=PRESS, task_rotation=plane.rotation)
-            lo, hi = cfg.force_range
-            first = True
-            while loop.frames < spec.frames and loop.stop is None:
-                if not first:
-                    # the slide's end is the next contact point, at a new angle
-                    uv, uv_next, rot, q_above = contacts.next(uv_next, robot.read_state().position)
-                    if not move_to(q_above, limits, record=True):
-                        continue
-                first = False
-                if loop.frames >= spec.frames or loop.stop is not None:
-                    break
-                lift = contacts.clearance(rot)
-                start = plane.point(uv) + plane.normal * (cfg.approach_height + lift)
-                log.event(stamp_ns(loop.state.stamp), "approach", point=plane.point(uv).tolist(),
-                          contact_angle_deg=float(np.degrees(np.arccos(np.clip(rot[:, 2] @ plane.rotation[:, 2], -1, 1)))))
-                fc.selection[:] = PRESS
-                fc.reset(robot.read_state().position)
-                state = _Nominal(start.copy())
-                reference[:] = 0.0
-                reference[NORMAL] = rng.uniform(lo, hi)
-                counts["references"] += 1
-
-                def approach() -> Iterator[tuple[np.ndarray, np.ndarray]]:
-                    for _ in range(int(round(cfg.approach_timeout_s / dt))):
-                        s = robot.read_state()
-                        if not state.contact:
-                            state.p = state.p - plane.normal * (cfg.approach_speed * dt)
-                        command = fc.command(s, (rot, state.p), reference)
-                        touched = fc.wrench[NORMAL] > cfg.contact_threshold
-                        yield command
-                        if touched:
-                            state.contact = True
-                            return
-                loop.run(approach(), limit=spec.frames)
-                if loop.frames >= spec.frames or loop.stop is not None:
-                    break
-                if not state.contact:
-                    counts["no_contact"] += 1
-                    log.event(stamp_ns(loop.state.stamp), "no_contact")
+    scene = c.scene(cfg.tool, holes=False, plate_contact="plane")
+    with Episode("csds", cfg, spec, out_dir, backend, c, scene, reference_frame="plate_contact",
+                 counts=("contacts", "no_contact", "references")) as ep:
+        contacts = _Contacts(cfg, c, plane, ep.ik, ep.model.tool.radius, ep.rng)
+        uv, uv_next, rot, q_above = contacts.next(None, np.asarray(c.nominal))
+        approach(ep, q_above, "the first contact point")
+        ep.start()
+        source = hold_still(ep, ep.robot.read_state().position)
+        fc = ForceController(ep.model, source, cfg.gains, ep.period, selection=PRESS, task_rotation=plane.rotation)
+        force = RandomForce(ep, NORMAL, *cfg.force_range, every=max(1, int(round(cfg.redraw_s / ep.period))))
+        step = plane.normal * (cfg.approach_speed * ep.period)            # per period, out of the plate
+        first = True
+        while not ep.done:
+            if not first:
+                # the slide's end is the next contact point, at a new angle
+                uv, uv_next, rot, q_above = contacts.next(uv_next, ep.robot.read_state().position)
+                if not move(ep, q_above):
                     continue
-                counts["contacts"] += 1
-                log.event(stamp_ns(loop.state.stamp), "contact")
-
-                def pressed(n: int, slide_to: np.ndarray | None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-                    p0 = state.p.copy()
-                    delta = None if slide_to is None else slide_to - p0
-                    length = 0.0 if delta is None else float(np.linalg.norm(delta))
-                    for k in range(n):
-                        s = robot.read_state()
-                        if state.k % redraw == 0 and state.k > 0:
-                            reference[NORMAL] = rng.uniform(lo, hi)
-                            counts["references"] += 1
-                        state.k += 1
-                        if delta is not None and length > 0:
-                            state.p = p0 + delta * min(1.0, (k + 1) * dt * cfg.slide_speed / length)
-                        yield fc.command(s, (rot, state.p), reference)
-                log.event(stamp_ns(loop.state.stamp), "hold_start")
-                loop.run(pressed(int(round(cfg.hold_s / dt)), None), limit=spec.frames)
-                if loop.frames >= spec.frames or loop.stop is not None:
-                    break
-                target = state.p + plane.point(uv_next) - plane.point(uv)
-                slide_frames = int(np.ceil(np.linalg.norm(target - state.p) / cfg.slide_speed / dt)) + 10
-                log.event(stamp_ns(loop.state.stamp), "slide_start", to=plane.point(uv_next).tolist())
-                loop.run(pressed(slide_frames, target), limit=spec.frames)
-                log.event(stamp_ns(loop.state.stamp), "slide_end")
-                if loop.frames >= spec.frames or loop.stop is not None:
-                    break
-                # disengage: the normal axis back to position control, lift along the normal
-                fc.selection[:] = FREE
-                reference[:] = 0.0
-                log.event(stamp_ns(loop.state.stamp), "disengage")
-
-                def lift_off() -> Iterator[tuple[np.ndarray, np.ndarray]]:
-                    for _ in range(int(round(cfg.approach_height / cfg.approach_speed / dt))):
-                        s = robot.read_state()
-                        state.p = state.p + plane.normal * (cfg.approach_speed * dt)
-                        yield fc.command(s, (rot, state.p), reference)
-                loop.run(lift_off(), limit=spec.frames)
-        except (IKError, RecipeError) as exc:
-            stop = str(exc)
-        finally:
-            frames, stop = loop.frames, stop or loop.stop
-            log.event(stamp_ns(robot.read_state().stamp), "csds_end", frames=frames, segments=segments,
-                      plan_failures=failures, stop=stop, **counts)
-    counts["rejected_poses"] = contacts.rejected
-    return EpisodeResult(index=spec.index, path=path, frames=frames, segments=segments, plan_failures=failures,
-                         stop_reason=stop, wall_s=time.perf_counter() - begin, counts=counts)
+            first = False
+            if ep.done:
+                break
+            point = plane.point(uv)
+            ep.event("approach", point=point.tolist(), contact_angle_deg=float(np.degrees(
+                np.arccos(np.clip(rot[:, 2] @ plane.rotation[:, 2], -1, 1)))))
+            fc.selection[:] = PRESS
+            fc.reset(ep.robot.read_state().position)
+            cycle = ContactCycle(rot, point + plane.normal * (cfg.approach_height + contacts.clearance(rot)))
+            ep.reference[:] = 0.0
+            force.draw()
+            press(ep, fc, cycle, -step, NORMAL, cfg.contact_threshold, int(round(cfg.approach_timeout_s / ep.period)))
+            if ep.done:
+                break
+            if not cycle.touched:
+                ep.counts["no_contact"] += 1
+                ep.event("no_contact")
+                continue
+            ep.counts["contacts"] += 1
+            ep.event("contact")
+            hold(ep, fc, cycle, int(round(cfg.hold_s / ep.period)), force)
+            if ep.done:
+                break
+            slide(ep, fc, cycle, cycle.p + plane.point(uv_next) - point, cfg.slide_speed, force,
+                  surface_point=plane.point(uv_next))
+            if ep.done:
+                break
+            lift_off(ep, fc, cycle, step, int(round(cfg.approach_height / cfg.approach_speed / ep.period)))
+    return ep.result(rejected_poses=contacts.rejected)
 
 
 def collect_csds(config: CsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                 progress: Callable[[EpisodeResult], None] | None = None) -> RunSummary:
+                 progress: Progress | None = None) -> RunSummary:
     """Run all episodes (in `workers` processes) and return what they wrote."""
     check_run(config)
     return collect(run_episode, "csds", config, out_dir, backend, workers=workers, progress=progress)

@@ -1,10 +1,12 @@
-"""The tick loop every recipe runs: read state, compute setpoint, send, step, record.
+"""The tick loop every recipe runs: send the setpoint, step one period, read the state,
+check it, record it.
 
-`TickLoop(robot, monitor, log)` executes setpoints period by period under the safety
-monitor and records each sample; `run(setpoints)` takes any iterable of (q, qd) so that a
-recipe can feed planned trajectories (fsds), or setpoints computed from the last state
-by a controller (the contact recipes), through the same loop. Without a log it only moves
-the robot (an unrecorded approach).
+`TickLoop(robot, monitor, log, reference, frames)` executes setpoints period by period under
+the safety monitor and records each sample; `run(setpoints)` takes any iterable of (q, qd)
+so that a recipe can feed planned trajectories or setpoints a controller computes from the
+last state through the same loop. The loop knows when the episode is done (`done`): its
+frames are recorded, or it stopped (a safety stop, a refused setpoint). Without a log it
+only moves the robot (an unrecorded approach).
 """
 
 from __future__ import annotations
@@ -13,9 +15,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from ftcollect.logfile import LogWriter
 from ftcollect.control.safety import SafetyMonitor
 from ftcollect.errors import SetpointError
+from ftcollect.logfile import LogWriter
 from ftcollect.robot import GroundTruth, Robot, RobotState
 
 
@@ -26,16 +28,17 @@ def stamp_ns(stamp: float) -> int:
 
 class TickLoop:
     """Run setpoints on a robot; stop on the monitor's first reason, or on a setpoint the
-    robot refuses (kept in `stop`)."""
+    robot refuses (kept in `stop`), or once `frames` frames are recorded."""
 
-    def __init__(self, robot: Robot, monitor: SafetyMonitor | None = None,
-                 log: LogWriter | None = None, reference: np.ndarray | None = None) -> None:
+    def __init__(self, robot: Robot, monitor: SafetyMonitor | None = None, log: LogWriter | None = None,
+                 reference: np.ndarray | None = None, frames: int | None = None) -> None:
         self.robot = robot
         self.monitor = monitor
         self.log = log
         # the recipe's reference wrench (6,), updated in place by the recipe: each recorded
         # frame logs the reference that was in force during the period leading to it
         self.reference = reference
+        self.limit = frames                # frames to record; None: as many as the setpoints give
         self.frames = 0
         self.stop: str | None = None
         self._truth = robot.true_external_wrench if isinstance(robot, GroundTruth) else None
@@ -44,21 +47,29 @@ class TickLoop:
     def state(self) -> RobotState:
         return self.robot.read_state()
 
-    def run(self, setpoints: Iterable[tuple[np.ndarray, np.ndarray | None]], limit: int | None = None) -> int:
+    @property
+    def done(self) -> bool:
+        """The episode is over: stopped, or its frames are recorded."""
+        return self.stop is not None or self.frames == self.limit
+
+    def event(self, name: str, **fields: object) -> None:
+        """A phase change on /events, stamped with the latest sample."""
+        if self.log is not None:
+            self.log.event(stamp_ns(self.robot.read_state().stamp), name, **fields)
+
+    def run(self, setpoints: Iterable[tuple[np.ndarray, np.ndarray | None]]) -> int:
         """Execute (q, qd) setpoints; record each sample when there is a log. Returns how
-        many periods ran; stops early at `limit` recorded frames or on a safety stop."""
-        if self.stop is not None:
+        many periods ran; stops early when the episode is done."""
+        if self.done:
             return 0
-        # bound methods looked up once: this is the hot path of every recipe
+        # the per-period path of every recipe: its bound methods are looked up once
         send, step, read = self.robot.send_setpoint, self.robot.step, self.robot.read_state
         check = self.monitor.check if self.monitor is not None else None
         write = self.log.write_values if self.log is not None else None
         reference = self.reference if self.log is not None else None
         truth = self._truth
         frames = self.frames
-        end = -1 if limit is None else limit
-        if frames == end:
-            return 0
+        end = -1 if self.limit is None else self.limit
         ran = 0
         for q, qd in setpoints:
             try:
@@ -67,8 +78,7 @@ class TickLoop:
                 # the robot refuses it (beyond a joint's limits, too fast): it holds where it
                 # was, and the recipe stops here as on a safety stop, its log complete
                 self.stop = f"setpoint refused: {exc}"
-                if self.log is not None:
-                    self.log.event(stamp_ns(read().stamp), "setpoint_refused", reason=str(exc))
+                self.event("setpoint_refused", reason=str(exc))
                 break
             step()
             ran += 1
@@ -77,15 +87,14 @@ class TickLoop:
                 reason = check(s)
                 if reason is not None:
                     self.stop = reason
-                    if self.log is not None:
-                        self.log.event(stamp_ns(s.stamp), "safety_stop", reason=reason)
+                    self.event("safety_stop", reason=reason)
                     break
             if write is not None:
-                t = int(round(s.stamp * 1e9))
                 # the reference this period's command was computed with (the recipe changes
                 # it only when computing the next); the log copies it
-                write(t, s.position, s.current, s.wrench, q, qd if qd is not None else np.zeros_like(q),
-                      truth() if truth is not None else None, reference)
+                write(stamp_ns(s.stamp), s.position, s.current, s.wrench, q,
+                      qd if qd is not None else np.zeros_like(q), truth() if truth is not None else None,
+                      reference)
                 frames += 1
                 if frames == end:
                     break
