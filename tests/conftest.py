@@ -15,6 +15,16 @@ SCENES = {
 }
 
 
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption("--seed-offset", type=int, default=0,
+                     help="added to the seeds of the recipe tests: run them on other trajectories")
+
+
+@pytest.fixture(scope="session")
+def seed_offset(request: pytest.FixtureRequest) -> int:
+    return int(request.config.getoption("--seed-offset"))
+
+
 @pytest.fixture(scope="session")
 def models() -> dict[str, RobotModel]:
     return {name: RobotModel.load(cfg) for name, cfg in SCENES.items()}

@@ -85,8 +85,8 @@ class Episode:
 
     Use as a context manager around the recipe's phases: entering connects the robot and
     opens the log; leaving (also on an error or Ctrl-C) lets go of the tool, writes the end
-    event RECIPE_end with the frames, the stop reason and the counts, and closes the log and
-    the robot. A planning, IK or recipe error inside ends the episode with that error as its
+    event RECIPE_end (frames, stop, segments, plan_failures and the recipe's counts), and
+    closes the log and the robot. A planning, IK or recipe error inside ends the episode with that error as its
     stop reason. Attributes:
 
     model, robot, operator: from the backend, for the episode's scene and seed
@@ -101,7 +101,7 @@ class Episode:
 
     def __init__(self, recipe: str, config: RecipeConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend,
                  ik_class: IKClass, scene: SceneConfig, *, reference_frame: str | None = None,
-                 counts: tuple[str, ...] = (), logs_moves: bool = True) -> None:
+                 counts: tuple[str, ...] = ()) -> None:
         self.begin = time.perf_counter()
         self.recipe, self.config, self.spec, self.ik_class = recipe, config, spec, ik_class
         self.period = config.control_period
@@ -122,7 +122,6 @@ class Episode:
         self.reference = np.zeros(6)        # logged on /reference/wrench when there is a frame
         self.segments = self.plan_failures = 0
         self.counts = {name: 0 for name in counts}
-        self.logs_moves = logs_moves        # the end event counts the planned moves (fsds, csds)
         self.stop: str | None = None
         self.frames = 0
 
@@ -161,9 +160,8 @@ class Episode:
             self.frames = self.loop.frames
             self.stop = (str(exc) if stopped else None) or self.loop.stop
             self.operator.hands_off()
-            moves = {"segments": self.segments, "plan_failures": self.plan_failures} if self.logs_moves else {}
             self.log.event(stamp_ns(self.robot.read_state().stamp), f"{self.recipe}_end", frames=self.frames,
-                           stop=self.stop, **moves, **self.counts)
+                           stop=self.stop, segments=self.segments, plan_failures=self.plan_failures, **self.counts)
         finally:
             try:
                 self.log.__exit__(kind, exc, tb)

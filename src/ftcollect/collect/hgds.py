@@ -44,7 +44,7 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     tare), then the operator guides the tool until spec.frames are recorded."""
     c = get_class(load_ik_classes(config.classes_file), config.ik_class)
     with Episode("hgds", config, spec, out_dir, backend, c, c.scene(config.tool, holes=False),
-                 reference_frame="base_at_tip", logs_moves=False) as ep:
+                 reference_frame="base_at_tip") as ep:
         nominal_q = np.asarray(c.nominal, dtype=float)
         approach(ep, nominal_q, f"the nominal posture of IK class {c.id}", seed=spec.seed)
         ep.start()

@@ -117,7 +117,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     insertion trials hole after hole until spec.frames are recorded."""
     c = _class_with_holes(config)
     with Episode("pids", config, spec, out_dir, backend, c, c.scene(config.tool), reference_frame="pin_tip",
-                 counts=("trials", "inserted", "failed"), logs_moves=False) as ep:
+                 counts=("trials", "inserted", "failed")) as ep:
         holes = list(c.holes)
         rot, p_start, q_start, drawn = _start_pose(ep, config, c, holes[0])
         approach(ep, q_start, "the first hole")

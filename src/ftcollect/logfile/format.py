@@ -17,9 +17,14 @@ string): log_schema_version, software_version, recipe, config, ik_class, seed, e
 episode_seed, robot, model_hash, tool, ft_frame, control_period (and reference_frame in the
 contact recipes). Message times are the robot's clock (ns); nothing holds wall-clock time.
 
+Every episode's events begin with RECIPE_start {ik_class, episode} and end with RECIPE_end
+{frames, stop, segments, plan_failures, and the recipe's counts}; stop is null for an episode
+that recorded all its frames, else why it ended (a safety stop, a refused setpoint, no path).
+
 LOG_SCHEMA_VERSION is semantic: a reader reads every log of its major version (a minor
 version adds, never changes) and refuses any other with a message naming the version and
-the ftcollect that wrote it (`check_version`).
+the ftcollect that wrote it (`check_version`). 1.1: every RECIPE_end carries segments and
+plan_failures (1.0: fsds and csds only).
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from ftcollect.errors import LogError
 from ftcollect.logfile.records import read_header
 from ftcollect.schemas import FixedLayout, typestore
 
-LOG_SCHEMA_VERSION = "1.0.0"
+LOG_SCHEMA_VERSION = "1.1.0"
 METADATA_NAME = "ftcollect"
 LIBRARY_PREFIX = "ftcollect"       # the MCAP header's library field: "ftcollect/VERSION"
 ACTIVE_SUFFIX = ".active"          # NAME.mcap.active while written; renamed NAME.mcap when closed
