@@ -2,11 +2,11 @@
 floats (a joint vector, a wrench, a tip position), written for speed, each beside a plain
 numpy reference that says what it computes (tests/test_kernels.py holds them equal).
 
-Why they are not written plainly: a numpy call on six values costs a fixed ~0.7 us whatever
-the size, and a simulated period is ~100 us, so the ten or so reductions a period makes
-in numpy would cost ~5 % of a collection. In Python floats the same costs about half. Each
-kernel keeps numpy's NaN semantics where a limit check relies on them: a NaN must fail a
-check, never pass as a small number.
+Why they are not written plainly: a numpy call on six values costs a fixed overhead far
+above its arithmetic, and a period makes about ten of them, so in numpy they would be a
+visible share of a simulated collection; in Python floats they cost less. Each kernel keeps
+numpy's NaN semantics where a limit check relies on them: a NaN must fail a check, never
+pass as a small number.
 
 `LimitClearance` is the one implementation of the joint-limit clearance budget that the
 simulated robot's setpoint check, the safety monitor and the constraint sleep share.

@@ -77,7 +77,7 @@ class Differentiator:
 
     def _section_step(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
         """One sample through the cascade, transposed direct form II, as sosfilt computes it
-        (z is sosfilt's zi layout, updated in place); ~10x cheaper than sosfilt per sample."""
+        (z is sosfilt's zi layout, updated in place); per sample, cheaper than a sosfilt call."""
         for s, (b0, b1, b2, _, a1, a2) in enumerate(self._sections):
             y = b0 * x + z[s, 0]
             z[s, 0] = b1 * x - a1 * y + z[s, 1]

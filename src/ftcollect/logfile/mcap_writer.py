@@ -1,8 +1,8 @@
 """A lean MCAP writer for the tick loop: chunked, zstd, indexed, with CRCs.
 
-The `mcap` package's Writer builds a dataclass and several small writes per message
-(~10 us); at four messages per 10 ms frame that alone would cap a simulated collection
-near 70x real time. This writer takes a single message record in one struct call, or a
+The `mcap` package's Writer builds a dataclass and makes several small writes per
+message; at four messages a frame that alone would cost a simulated collection more than
+its physics. This writer takes a single message record in one struct call, or a
 block of instants whose messages have fixed sizes (RecordBlock: the records live in a numpy
 buffer, a frame costs the copy of its arrays, and headers, stamps and index entries are
 set per block); the per-chunk work (compression, CRC, message indexes) runs once a chunk.

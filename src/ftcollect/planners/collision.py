@@ -17,7 +17,8 @@ from ftcollect.robots.model import RobotModel
 
 
 class CollisionChecker:
-    """`in_collision(q)` on a private copy of the model (thread-unsafe, cheap: ~4 us).
+    """`in_collision(q)` on a private copy of the model (thread-unsafe; one kinematics and
+    collision pass).
 
     `distance(q)` gives the smallest distance between any two geoms that can touch, up to
     `horizon` (m), from a second copy whose margins are the horizon: what conservative

@@ -5,7 +5,7 @@ A force controller moves the tool by less than a millimetre per period, so one s
 the 6-D pose error through the frame Jacobian lands within ~1e-8 m of the pose; the error
 is measured against the absolute goal every period, so it never accumulates. The step
 stays on the IK branch it starts on (it moves continuously), which the analytic solver
-would have to be told. ~15 us per period against ~60 us for the analytic solve + filter.
+would have to be told; and it costs a fraction of the analytic solve and its branch filter.
 """
 
 from __future__ import annotations
@@ -63,7 +63,7 @@ class DifferentialIK:
             jjt = jac @ jac.T
             jjt += self._damping_eye
             # J J^T + lambda I is symmetric positive definite: a Cholesky solve, called
-            # straight in LAPACK (numpy's solve costs 4 us of wrapping for a 6 x 6)
+            # straight in LAPACK (numpy's solve wraps a 6 x 6 in more than the solve costs)
             _, x, info = dposv(jjt, err)
             if info != 0:
                 raise IKError("the commanded pose is at a singularity of the arm")

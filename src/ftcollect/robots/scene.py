@@ -76,7 +76,7 @@ class Plate:
     `contact`: what the tool's contacts with it are computed against. "box": the plate's
     box, as the planner and the robot's links see it. "plane": the plane of its top face,
     for a tool that stays over the plate (csds): MuJoCo's analytic cylinder-plane contact
-    instead of the general convex test against a box (~1.5 us less per physics step for the
+    instead of the general convex test against a box (cheaper at every physics step for the
     pin), the same contact wherever the tool is over the plate; a plane has no edges, so it
     is refused in a scene with holes, where a pin goes below the plate's top beside it.
     """

@@ -3,7 +3,8 @@
 Every payload of a topic has one byte layout when its arrays have fixed lengths and its
 strings fixed contents (joint names, frame ids). `FixedLayout` serializes one reference
 message with rosbags, finds where the stamp and each float64 array sit, and then writes
-new values into a copy of those bytes: identical to rosbags' output (tested), ~10x faster.
+new values into a copy of those bytes: identical to rosbags' output (tested), at a
+fraction of its cost per message.
 """
 
 from __future__ import annotations

@@ -87,8 +87,7 @@ class SimRobot:
 
     contact_sleep: skip the collision and constraint stages that cannot find anything in
     a period (sim/constraint_sleep.py); the physics is the same, bit for bit (tested), and
-    the free-motion tick loop runs ~1.2x faster (171x vs 140x real time, measured side by
-    side).
+    free motion costs less (benchmarks/bench_sim.py).
     """
 
     def __init__(self, model: RobotModel, *, control_period: float | None = None, seed: int = 0,
@@ -366,7 +365,7 @@ class SimRobot:
         wrench = None
         if self._ft is not None:
             wrench = self._ft.read(self._ideal_ft(self._m, d), noise[n:])
-        # positional: a frozen dataclass's keyword call costs a third more
+        # positional arguments: the per-period path (a keyword call of a slots dataclass costs more)
         self._state = RobotState(d.time, np.rint(q * self._inv_encoder_lsb) * self._encoder_lsb, current, wrench)
 
     def _ideal_ft(self, m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
