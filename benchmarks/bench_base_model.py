@@ -27,8 +27,11 @@ from ftcollect.train.evaluate import evaluate
 from ftcollect.train.models import ModelConfig
 from ftcollect.train.trainer import TrainConfig, train
 
+from results import Report
+
 
 def main() -> None:
+    report = Report("bench_base_model")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="11,12,13")
     ap.add_argument("--minutes", type=float, default=10.0)
@@ -58,16 +61,17 @@ def main() -> None:
             mean, model = np.asarray(scores[0].rmse), np.asarray(scores[1].rmse)
             rows.append((seed, model_config.label, seconds, mean, model))
             how = "closed form" if result.sweep else f"best epoch {result.best_epoch} of {len(result.curve)}"
-            print(f"seed {seed}, {model_config.label}: trained in {seconds:.1f} s ({how}); forces "
-                  f"{np.round(model[:3], 2)} N vs mean {np.round(mean[:3], 2)} N: "
-                  f"{np.round(mean[:3] / model[:3], 2)}x", flush=True)
-    print("\n| seed | model | training | Fx (N) | Fy (N) | Fz (N) | Tx (Nm) | Ty (Nm) | Tz (Nm) "
-          "| mean / model, forces |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
+            report.print(f"seed {seed}, {model_config.label}: trained in {seconds:.1f} s ({how}); forces "
+                         f"{np.round(model[:3], 2)} N vs mean {np.round(mean[:3], 2)} N: "
+                         f"{np.round(mean[:3] / model[:3], 2)}x", flush=True)
+    report.print("\n| seed | model | training | Fx (N) | Fy (N) | Fz (N) | Tx (Nm) | Ty (Nm) | Tz (Nm) "
+                 "| mean / model, forces |")
+    report.print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
     for seed, label, seconds, mean, model in rows:
         cells = " | ".join(f"{m:.2f} ({b:.2f})" for m, b in zip(model, mean))
         ratio = " / ".join(f"{r:.1f}×" for r in mean[:3] / model[:3])
-        print(f"| {seed} | {label} | {seconds:.1f} s | {cells} | {ratio} |")
+        report.print(f"| {seed} | {label} | {seconds:.1f} s | {cells} | {ratio} |")
+    report.save()
 
 
 if __name__ == "__main__":

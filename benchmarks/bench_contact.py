@@ -23,6 +23,8 @@ from ftcollect.planners import get_class, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.sim.backend import sim_backend
 
+from results import Report
+
 
 def csds_quality(path: Path) -> tuple[float, float]:
     """(RMS normal-force tracking error N, share of hold + slide frames in contact)."""
@@ -48,6 +50,7 @@ def csds_quality(path: Path) -> tuple[float, float]:
 
 
 def main() -> None:
+    report = Report("bench_contact")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=2.0, help="robot time per recipe and seed")
     ap.add_argument("--seeds", default="0,1")
@@ -58,27 +61,28 @@ def main() -> None:
     shutil.rmtree(out, ignore_errors=True)
     frames = int(args.minutes * 6000)
     recipes = set(args.recipes.split(","))
-    print(f"machine: {platform.machine()}, python {platform.python_version()}; {args.minutes:g} min of robot "
-          "time per recipe and seed, one core")
+    report.print(f"machine: {platform.machine()}, python {platform.python_version()}; {args.minutes:g} min of robot "
+                 "time per recipe and seed, one core")
     for seed in (int(s) for s in args.seeds.split(",")):
         if "csds" in recipes:
             s = collect_csds(CsdsConfig(ik_class=1, frames=frames, episode_frames=frames, seed=seed),
                              out / f"csds{seed}", sim_backend)
             rms, kept = csds_quality(s.episodes[0].path)
-            print(f"csds seed {seed}: {s.real_time_factor:.0f}x real time; {s.count('contacts')} contacts, normal "
-                  f"force RMS tracking error {rms:.2f} N, in contact {100 * kept:.2f} % of hold + slide", flush=True)
+            report.print(f"csds seed {seed}: {s.real_time_factor:.0f}x real time; {s.count('contacts')} contacts, normal "
+                         f"force RMS tracking error {rms:.2f} N, in contact {100 * kept:.2f} % of hold + slide", flush=True)
         if "hgds" in recipes:
             s = collect_hgds(HgdsConfig(ik_class=1, frames=frames, episode_frames=frames, seed=seed),
                              out / f"hgds{seed}", sim_backend)
-            print(f"hgds seed {seed}: {s.real_time_factor:.0f}x real time", flush=True)
+            report.print(f"hgds seed {seed}: {s.real_time_factor:.0f}x real time", flush=True)
         if "pids" in recipes:
             s = collect_pids(PidsConfig(ik_class=1, frames=frames, episode_frames=frames, seed=seed),
                              out / f"pids{seed}", sim_backend)
             outcomes = [e["outcome"] for _, e in read_log(s.episodes[0].path).events
                         if e["event"] in ("success", "failure")]
-            print(f"pids seed {seed}: {s.real_time_factor:.0f}x real time; {outcomes.count('inserted')} of "
-                  f"{len(outcomes)} finished trials reached 18 mm (from up to 2 mm / 5 deg); failures: "
-                  f"{sorted(set(o for o in outcomes if o != 'inserted'))}", flush=True)
+            report.print(f"pids seed {seed}: {s.real_time_factor:.0f}x real time; {outcomes.count('inserted')} of "
+                         f"{len(outcomes)} finished trials reached 18 mm (from up to 2 mm / 5 deg); failures: "
+                         f"{sorted(set(o for o in outcomes if o != 'inserted'))}", flush=True)
+    report.save()
 
 
 if __name__ == "__main__":

@@ -23,8 +23,11 @@ from ftcollect.datasets.release import convert
 from ftcollect.schemas import typestore
 from ftcollect.sim.backend import sim_backend
 
+from results import Report
+
 
 def main() -> None:
+    report = Report("bench_convert")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=300_000)
     args = ap.parse_args()
@@ -33,8 +36,8 @@ def main() -> None:
         begin = time.perf_counter()
         collect_fsds(FsdsConfig(ik_class=1, frames=args.frames, episode_frames=6000, seed=0), logs,
                      sim_backend, workers=2)
-        print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}; "
-              f"collected {args.frames} frames in {time.perf_counter() - begin:.1f} s")
+        report.print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}; "
+                     f"collected {args.frames} frames in {time.perf_counter() - begin:.1f} s")
         convert(sorted(logs.glob("*.mcap"))[:1], "warmup", "0.0.1", Path(tmp) / "reg")   # imports, models
         begin = time.perf_counter()
         r = convert([logs], "bench", "1.0.0", Path(tmp) / "reg")
@@ -47,9 +50,10 @@ def main() -> None:
                      ("/joint_states", "/ft_sensor/wrench", "/sim/external_wrench", "/joint_command")]
             count = sum(1 for c, _, raw in reader.messages(connections=conns) if reader.deserialize(raw, c.msgtype))
         slow = time.perf_counter() - begin
-        print(f"convert end to end: {n} frames in {fast:.2f} s = {n / fast:,.0f} frames/s")
-        print(f"rosbags AnyReader, decode only ({count} messages): {slow:.2f} s = {n / slow:,.0f} frames/s")
-        print(f"ratio: {slow / fast:.1f}x")
+        report.print(f"convert end to end: {n} frames in {fast:.2f} s = {n / fast:,.0f} frames/s")
+        report.print(f"rosbags AnyReader, decode only ({count} messages): {slow:.2f} s = {n / slow:,.0f} frames/s")
+        report.print(f"ratio: {slow / fast:.1f}x")
+    report.save()
 
 
 if __name__ == "__main__":

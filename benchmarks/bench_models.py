@@ -29,6 +29,8 @@ from ftcollect.train.export import export
 from ftcollect.train.models import ModelConfig
 from ftcollect.train.trainer import TrainConfig, train
 
+from results import Report
+
 # kind and size: hidden width, or for the linear baseline the degree of its features
 MODELS = [("mlp", 256), ("mlp", 512), ("mlp", 1024), ("lstm", 128), ("lstm", 256), ("cnn", 512), ("linear", 2)]
 
@@ -45,6 +47,7 @@ def latency_ms(path: Path, calls: int = 2000) -> float:
 
 
 def main() -> None:
+    report = Report("bench_models")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=10.0, help="fsds per IK class")
     ap.add_argument("--epochs", type=int, default=20)
@@ -82,14 +85,15 @@ def main() -> None:
             ms = latency_ms(export(run, "onnx"))
             how = "closed form" if result.sweep else f"{len(result.curve)} epochs"
             rows.append(f"| {model.label} | {wall:.0f} s ({how}) | {ms:.3f} ms |")
-            print(f"{configs}: {model.label} trained in {wall:.0f} s, {ms:.3f} ms per estimate", flush=True)
+            report.print(f"{configs}: {model.label} trained in {wall:.0f} s, {ms:.3f} ms per estimate", flush=True)
         scores, _, _ = evaluate(runs, release, configs, "test")
         table = (f"### {configs}\n\n" + markdown(scores) + "\n| model | training | latency (ONNX, 2 threads) |\n"
                  "|---|---|---|\n" + "\n".join(rows) + "\n")
-        print(table, flush=True)
+        report.print(table, flush=True)
         tables.append(table)
     (out / "model-study.md").write_text("\n".join(tables))
-    print(f"wrote {out / 'model-study.md'}")
+    report.print(f"wrote {out / 'model-study.md'}")
+    report.save()
 
 
 if __name__ == "__main__":

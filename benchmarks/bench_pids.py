@@ -19,6 +19,8 @@ from ftcollect.collect.pids import PidsConfig, collect_pids
 from ftcollect.logfile import read_log
 from ftcollect.sim.backend import sim_backend
 
+from results import Report
+
 
 def one(args: tuple[int, float, Path]) -> tuple[int, float, list[dict], str | None]:
     seed, minutes, out = args
@@ -44,6 +46,7 @@ def seeds_of(text: str) -> list[int]:
 
 
 def main() -> None:
+    report = Report("bench_pids")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="0-35")
     ap.add_argument("--minutes", type=float, default=4.0)
@@ -62,13 +65,14 @@ def main() -> None:
             if t["outcome"] != "inserted":
                 where = "at the bore's mouth" if t["depth_mm"] < 4.0 else "in the bore"
                 failures[f"{t['outcome']} {where}"] += 1
-        print(f"seed {seed}: {rtf:.0f}x, {ok} of {len(trials)} inserted" + (f"; stopped: {stop}" if stop else ""),
+        report.print(f"seed {seed}: {rtf:.0f}x, {ok} of {len(trials)} inserted" + (f"; stopped: {stop}" if stop else ""),
               flush=True)
-    print(f"\n{inserted} of {finished} finished trials reached 18 mm ({100 * inserted / finished:.1f} %); "
-          f"{stopped} episode(s) ended by the safety monitor, counted as failures: "
-          f"{inserted} of {finished + stopped} ({100 * inserted / (finished + stopped):.1f} %)")
+    report.print(f"\n{inserted} of {finished} finished trials reached 18 mm ({100 * inserted / finished:.1f} %); "
+                 f"{stopped} episode(s) ended by the safety monitor, counted as failures: "
+                 f"{inserted} of {finished + stopped} ({100 * inserted / (finished + stopped):.1f} %)")
     for what, n in failures.most_common():
-        print(f"  {n:3d} {what}")
+        report.print(f"  {n:3d} {what}")
+    report.save()
 
 
 if __name__ == "__main__":

@@ -21,16 +21,19 @@ from ftcollect.planners import (ArmIK, CollisionChecker, JointLimits, JointPlann
                                 load_ik_classes, time_parametrize)
 from ftcollect.robots import Plate, RobotModel, SceneConfig
 
+from results import Report
+
 
 SIM_SPEED = 160.0   # the simulator's free-motion real-time factor (bench_sim.py)
 
 
 def main() -> None:
+    report = Report("bench_planning")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--segments", type=int, default=200)
     args = ap.parse_args()
     classes = load_ik_classes()
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    report.print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     for cid, c in classes.items():
         model = RobotModel.load(c.scene("sphere50"))
         checker = CollisionChecker(model)
@@ -51,11 +54,11 @@ def main() -> None:
         c_ms = np.array(costs) * 1e3
         real = np.sum(costs) / np.sum(motion)
         sim = np.sum(costs) / (np.sum(costs) + np.sum(motion) / SIM_SPEED)
-        print(f"class {cid} ({c.name:12s}) segment: median {np.median(c_ms):5.2f} ms, p95 "
-              f"{np.percentile(c_ms, 95):5.2f} ms, max {c_ms.max():5.1f} ms; motion median "
-              f"{np.median(motion):.2f} s; planning = {100 * real:.2f} % of a real-time run, "
-              f"{100 * sim:.0f} % of a {SIM_SPEED:g}x simulated one; "
-              f"{ompl}/{args.segments} needed RRTConnect")
+        report.print(f"class {cid} ({c.name:12s}) segment: median {np.median(c_ms):5.2f} ms, p95 "
+                     f"{np.percentile(c_ms, 95):5.2f} ms, max {c_ms.max():5.1f} ms; motion median "
+                     f"{np.median(motion):.2f} s; planning = {100 * real:.2f} % of a real-time run, "
+                     f"{100 * sim:.0f} % of a {SIM_SPEED:g}x simulated one; "
+                     f"{ompl}/{args.segments} needed RRTConnect")
 
     wall = Plate(pos=(0.35, 0.12, 0.15), rpy_deg=(-90, 0, 0), size_xy=(0.5, 0.3))
     model = RobotModel.load(SceneConfig(tool="sphere50", plate=wall))
@@ -71,8 +74,9 @@ def main() -> None:
         time_parametrize(planner.plan(a, b, seed=k).waypoints, limits, 0.01)
         costs.append(time.perf_counter() - begin)
     c_ms = np.array(costs) * 1e3
-    print(f"around a wall (RRTConnect every time): median {np.median(c_ms):5.1f} ms, p95 "
-          f"{np.percentile(c_ms, 95):5.1f} ms")
+    report.print(f"around a wall (RRTConnect every time): median {np.median(c_ms):5.1f} ms, p95 "
+                 f"{np.percentile(c_ms, 95):5.1f} ms")
+    report.save()
 
 
 if __name__ == "__main__":

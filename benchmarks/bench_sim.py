@@ -24,6 +24,8 @@ from ftcollect.robots import Plate, RobotModel, SceneConfig
 from ftcollect.sim import ManualContactGenerator, SimRobot
 from ftcollect.sim.check import smooth_joint_motion
 
+from results import Report
+
 
 def sliding_trajectory(model: RobotModel, n: int, dt: float, depth: float = 0.002) -> np.ndarray:
     """Joint setpoints putting the sphere centre on a line above the plate, tool pointing down."""
@@ -55,6 +57,7 @@ def run(model: RobotModel, setpoints: np.ndarray, hand, start: np.ndarray) -> tu
 
 
 def main() -> None:
+    report = Report("bench_sim")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per episode")
     ap.add_argument("--repeats", type=int, default=5)
@@ -80,11 +83,12 @@ def main() -> None:
             rtf, c, _ = episode()
             results[name].append(rtf)
             contact[name] = c
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
+    report.print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     for name, values in results.items():
-        print(f"{name:8s} real-time factor: median {np.median(values):6.1f}x  "
-              f"(runs {', '.join(f'{v:.1f}' for v in values)}; {args.seconds:g} s simulated, "
-              f"contact detection on in {contact[name]}/{n} periods)")
+        report.print(f"{name:8s} real-time factor: median {np.median(values):6.1f}x  "
+                     f"(runs {', '.join(f'{v:.1f}' for v in values)}; {args.seconds:g} s simulated, "
+                     f"contact detection on in {contact[name]}/{n} periods)")
+    report.save()
 
 
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ from ftcollect.train.models import Estimator as Network
 from ftcollect.train.models import ModelConfig, build
 from ftcollect.train.trainer import Tensors
 
+from results import Report
+
 
 def epoch_ftcollect(net, opt, data: Tensors, batch: int, gen) -> int:
     order = data.ends[torch.randperm(len(data), generator=gen)]
@@ -129,6 +131,7 @@ def step_latency(estimator: Estimator, calls: int) -> float:
 
 
 def main() -> None:
+    report = Report("bench_train")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=60_000)
     ap.add_argument("--hidden", type=int, default=1024)
@@ -137,17 +140,17 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=3000)
     ap.add_argument("--threads", type=int, default=2, help="torch threads for the throughput part")
     args = ap.parse_args()
-    print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}")
+    report.print(f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}")
     torch.set_num_threads(args.threads)
     fps = throughput(args.frames, args.hidden, args.batch_size, args.rounds)
-    print(f"\ntraining MLP {args.hidden}, batch {args.batch_size}, {args.threads} threads (best of {args.rounds} epochs)")
+    report.print(f"\ntraining MLP {args.hidden}, batch {args.batch_size}, {args.threads} threads (best of {args.rounds} epochs)")
     for k, v in fps.items():
-        print(f"  {k:<11} {v:12,.0f} frames/s  {v / fps['premade']:6.1%} of pre-made")
-    print("\nexported estimator, batch 1, median of raw inputs -> N/Nm (Estimator.predict)")
+        report.print(f"  {k:<11} {v:12,.0f} frames/s  {v / fps['premade']:6.1%} of pre-made")
+    report.print("\nexported estimator, batch 1, median of raw inputs -> N/Nm (Estimator.predict)")
     models = [ModelConfig("mlp", 1024), ModelConfig("mlp", 256), ModelConfig.of("lstm", 128), ModelConfig.of("cnn")]
     with tempfile.TemporaryDirectory() as tmp:
-        print(f"  {'model':<14} {'format':<12} {'1 thread':>10} {'2 threads':>10}   "
-              "step(): raw q + currents, derivatives inside, 2 threads")
+        report.print(f"  {'model':<14} {'format':<12} {'1 thread':>10} {'2 threads':>10}   "
+                     "step(): raw q + currents, derivatives inside, 2 threads")
         for config in models:
             run = fake_run(config, Path(tmp))
             for fmt, suffix in (("onnx", ".onnx"), ("torchscript", ".pt")):
@@ -155,7 +158,8 @@ def main() -> None:
                 ms = [latency(Estimator(path, threads=t), args.calls) * 1e3 for t in (1, 2)]
                 label = config.label if config.kind != "lstm" else f"{config.label} step"
                 step = step_latency(Estimator(path, threads=2), args.calls) * 1e3
-                print(f"  {label:<14} {fmt:<12} {ms[0]:8.3f} ms {ms[1]:8.3f} ms   step() {step:.3f} ms")
+                report.print(f"  {label:<14} {fmt:<12} {ms[0]:8.3f} ms {ms[1]:8.3f} ms   step() {step:.3f} ms")
+    report.save()
 
 
 if __name__ == "__main__":
