@@ -60,6 +60,8 @@ def commit() -> str:
 def record(name: str, lines: list[str], command: str | None = None) -> None:
     """Replace the section `name` of RESULTS.md with `lines` (markdown) under a header that
     says where, when and how they were measured."""
+    if os.environ.get("FTCOLLECT_BENCH_NO_RECORD"):
+        return
     command = command or "python " + " ".join(shlex.quote(a) for a in [f"benchmarks/{Path(sys.argv[0]).name}",
                                                                          *sys.argv[1:]])
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")

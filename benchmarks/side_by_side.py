@@ -5,8 +5,11 @@ on a shared, noisy machine.
 
 The base commit is checked out into a temporary git worktree; each round runs the
 benchmark there and here (this working tree), in alternating order, each with its own
-source tree first on PYTHONPATH and its own copy of the benchmark script. Every output line
-with a real-time factor ("123x") or a rate ("12,345 frames/s") is a figure, named by the
+source tree first on PYTHONPATH and its own copy of the benchmark script (or, with
+--same-script, this tree's copy at both: a benchmark newer than the base commit that only
+uses an API both have, such as bench_instructions.py). Every output line
+with a real-time factor ("123x"), a rate ("12,345 frames/s") or a count
+("1,013,103 instructions/frame") is a figure, named by the
 text before its first colon; the table gives each figure's median at both commits and
 their ratio, and goes to the side_by_side section of RESULTS.md.
 """
@@ -26,7 +29,7 @@ from pathlib import Path
 from results import record
 
 ROOT = Path(__file__).resolve().parent.parent
-FIGURE = re.compile(r"(\d[\d,]*(?:\.\d+)?)\s*(x\b|frames/s)")
+FIGURE = re.compile(r"(\d[\d,]*(?:\.\d+)?)\s*(x\b|frames/s|instructions/frame)")
 
 
 def figures(output: str) -> dict[str, float]:
@@ -40,10 +43,11 @@ def figures(output: str) -> dict[str, float]:
     return found
 
 
-def run(tree: Path, bench: list[str]) -> dict[str, float]:
-    env = {**os.environ, "PYTHONPATH": str(tree / "src")}
-    out = subprocess.run([sys.executable, str(tree / "benchmarks" / bench[0]), *bench[1:]], cwd=tree, env=env,
-                         capture_output=True, text=True)
+def run(tree: Path, bench: list[str], script_tree: Path) -> dict[str, float]:
+    # the runs' own sections of RESULTS.md are not written: this script writes the comparison
+    env = {**os.environ, "PYTHONPATH": str(tree / "src"), "FTCOLLECT_BENCH_NO_RECORD": "1"}
+    out = subprocess.run([sys.executable, str(script_tree / "benchmarks" / bench[0]), *bench[1:]], cwd=tree,
+                         env=env, capture_output=True, text=True)
     if out.returncode != 0:
         raise SystemExit(f"{bench[0]} failed in {tree}:\n{out.stderr[-3000:]}")
     return figures(out.stdout)
@@ -53,6 +57,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", required=True, help="the commit to compare with (e.g. HEAD~3, a hash)")
     ap.add_argument("--runs", type=int, default=3, help="rounds; each runs the benchmark at both commits")
+    ap.add_argument("--same-script", action="store_true",
+                    help="run this tree's copy of the benchmark at both commits (one that only uses an API both have)")
     ap.add_argument("bench", nargs=argparse.REMAINDER, help="the benchmark script and its arguments")
     args = ap.parse_args()
     if not args.bench:
@@ -70,7 +76,7 @@ def main() -> None:
             for k in range(args.runs):
                 order = [("base", worktree), ("head", ROOT)] if k % 2 == 0 else [("head", ROOT), ("base", worktree)]
                 for name, tree in order:
-                    for label, v in run(tree, args.bench).items():
+                    for label, v in run(tree, args.bench, ROOT if args.same_script else tree).items():
                         values[name][label].append(v)
                     print(f"round {k + 1}/{args.runs}: {name} done", flush=True)
         finally:
@@ -82,8 +88,9 @@ def main() -> None:
         b, h = statistics.median(values["base"][label]), statistics.median(values["head"][label])
         lines.append(f"| {label} | {b:,.1f} | {h:,.1f} | {h / b:.3f} |")
     print("\n".join(lines))
+    same = " --same-script" if args.same_script else ""
     record(f"side_by_side {args.bench[0]}", lines,
-           command=f"python benchmarks/side_by_side.py --base {base} --runs {args.runs} {' '.join(args.bench)}")
+           command=f"python benchmarks/side_by_side.py --base {base} --runs {args.runs}{same} {' '.join(args.bench)}")
 
 
 if __name__ == "__main__":

@@ -1,8 +1,10 @@
-"""The layering DESIGN.md draws, held by the imports themselves; and the types."""
+"""The layering docs/architecture.md draws, held by the imports themselves; the documents
+the code names exist; and the types."""
 
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -12,27 +14,45 @@ import pytest
 import ftcollect
 
 SRC = Path(ftcollect.__file__).parent
+ROOT = SRC.parent.parent
+DOC = ROOT / "docs" / "architecture.md"
+# files a command writes, which code names but the repository does not hold
+OUTPUT_DOCUMENTS = {"rmse.md", "model-study.md", "RESULTS.md"}
 
-# package -> packages it must never import
-FORBIDDEN = {
-    "robots": {"sim", "planners", "collect", "datasets", "train", "cli", "click", "torch"},
-    "planners": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
-    "sim": {"planners", "collect", "datasets", "train", "cli", "click", "torch"},
-    "robot": {"sim", "click", "torch"},
-    "collect": {"sim", "datasets", "train", "cli", "click", "torch"},
-    "control": {"sim", "collect", "datasets", "train", "cli", "click", "torch"},
-    "schemas": {"sim", "collect", "planners", "control", "cli", "click", "torch"},
-    "datasets": {"sim", "collect", "control", "train", "cli", "click", "torch"},
-    "logfile": {"sim", "collect", "datasets", "planners", "control", "train", "cli", "click", "torch"},
-    "train": {"sim", "collect", "control", "planners", "cli", "click"},
-    "estimators": {"sim", "collect", "control", "planners", "train", "cli", "click"},
-}
+pytestmark = pytest.mark.skipif(not DOC.exists(), reason="ftcollect is not installed from a source checkout")
+
+
+def _table(marker: str) -> dict[str, set[str]]:
+    """{first column: set of the second's comma-separated names} of a marked table."""
+    text = DOC.read_text()
+    body = text[text.index(f"<!-- {marker} -->"):text.index(f"<!-- /{marker} -->")]
+    rows = {}
+    for line in body.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[0] and not set(cells[0]) <= {"-"} and cells[0] != "package":
+            rows[cells[0]] = {n.strip() for n in cells[1].split(",") if n.strip()}
+    return rows
+
+
+LAYERS = _table("layers") if DOC.exists() else {}
+THIRD_PARTY = _table("third-party") if DOC.exists() else {}
+
+
+def _units() -> dict[str, list[Path]]:
+    """Each top-level module or subpackage of ftcollect and its files."""
+    units: dict[str, list[Path]] = {}
+    for path in sorted(SRC.rglob("*.py")):
+        rel = path.relative_to(SRC)
+        if rel == Path("__init__.py"):
+            continue
+        units.setdefault(rel.parts[0].removesuffix(".py"), []).append(path)
+    return units
 
 
 def _imports(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text())
+    """What a file imports: ftcollect's packages by name, other packages by their top level."""
     names: set[str] = set()
-    for node in ast.walk(tree):
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
             names.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module:
@@ -44,19 +64,39 @@ def _imports(path: Path) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("package", sorted(FORBIDDEN))
+def test_the_layer_table_names_every_package():
+    assert set(LAYERS) == set(_units()), "docs/architecture.md's layer table and src/ftcollect/ differ"
+
+
+@pytest.mark.parametrize("package", sorted(_units()))
 def test_dependencies_run_one_way(package):
-    files = [SRC / f"{package}.py"] if (SRC / f"{package}.py").exists() else sorted((SRC / package).rglob("*.py"))
-    assert files
+    ours = set(_units()) | {"ftcollect"}
+    allowed = LAYERS[package] | {package, "ftcollect"}
+    for f in _units()[package]:
+        imported = _imports(f)
+        bad = (imported & ours) - allowed
+        assert not bad, f"{f.relative_to(SRC)} imports {sorted(bad)}; docs/architecture.md allows {sorted(allowed)}"
+        for lib, where in THIRD_PARTY.items():
+            assert lib not in imported or package in where, f"{f.relative_to(SRC)} imports {lib} (only {where})"
+
+
+def test_every_document_the_code_names_exists():
+    files = [*SRC.rglob("*.py"), *(ROOT / "tests").glob("*.py"), *(ROOT / "benchmarks").glob("*.py"),
+             *(ROOT / "examples").glob("*.py"), *ROOT.glob("*.md"), *(ROOT / "docs").glob("*.md"),
+             *SRC.rglob("*.md"), ROOT / "Makefile"]
+    held = {p.relative_to(ROOT).as_posix() for p in ROOT.rglob("*.md") if ".venv" not in p.parts}
+    missing = []
     for f in files:
-        bad = _imports(f) & FORBIDDEN[package]
-        assert not bad, f"{f.relative_to(SRC)} imports {sorted(bad)}"
+        for name in set(re.findall(r"[\w./-]*\w\.md\b", f.read_text())):
+            name = name.lstrip("./")
+            if Path(name).name in OUTPUT_DOCUMENTS:
+                continue
+            if not any(h == name or h.endswith("/" + name) for h in held):
+                missing.append(f"{f.relative_to(ROOT)} names {name}")
+    assert not missing, missing
 
 
 def test_package_is_type_clean():
-    root = SRC.parent.parent
-    if not (root / "pyproject.toml").exists():
-        pytest.skip("ftcollect is not installed from a source checkout")
-    result = subprocess.run([sys.executable, "-m", "mypy", "--no-error-summary"], cwd=root,
+    result = subprocess.run([sys.executable, "-m", "mypy", "--no-error-summary"], cwd=ROOT,
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr

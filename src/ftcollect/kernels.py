@@ -15,6 +15,7 @@ simulated robot's setpoint check, the safety monitor and the constraint sleep sh
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -35,7 +36,7 @@ def max_abs_reference(values: np.ndarray) -> float:
 
 def within_box(p: list[float], lo: list[float], hi: list[float]) -> bool:
     """lo <= p <= hi in every coordinate (False for a NaN); the arguments as float lists."""
-    return all(a <= v <= b for v, a, b in zip(p, lo, hi))
+    return all(map(operator.le, lo, p)) and all(map(operator.le, p, hi))
 
 
 def within_box_reference(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
