@@ -82,11 +82,17 @@ def main() -> None:
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(worktree)], cwd=ROOT, capture_output=True)
     labels = [lab for lab in values["head"] if lab in values["base"]]
-    lines = [f"{args.runs} rounds, each running the benchmark at {base} (base) and at {head}, in alternating "
-             "order; medians.", "", f"| figure | {base} | {head} | {head} / {base} |", "|---|---:|---:|---:|"]
+    lines = [f"{args.runs} round(s), each running the benchmark at {base} (base) and at {head}, in alternating "
+             "order: medians, and the range of the runs.", "",
+             f"| figure | {base} | {head} | {head} / {base} | {base} runs | {head} runs |", "|---|---:|---:|---:|---:|---:|"]
+
+    def spread(v: list[float]) -> str:
+        return f"{min(v):,.1f} – {max(v):,.1f}" if len(v) > 1 else ""
+
     for label in labels:
-        b, h = statistics.median(values["base"][label]), statistics.median(values["head"][label])
-        lines.append(f"| {label} | {b:,.1f} | {h:,.1f} | {h / b:.3f} |")
+        bv, hv = values["base"][label], values["head"][label]
+        b, h = statistics.median(bv), statistics.median(hv)
+        lines.append(f"| {label} | {b:,.1f} | {h:,.1f} | {h / b:.3f} | {spread(bv)} | {spread(hv)} |")
     print("\n".join(lines))
     same = " --same-script" if args.same_script else ""
     record(f"side_by_side {args.bench[0]}", lines,

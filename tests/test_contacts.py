@@ -45,7 +45,7 @@ def test_aligned_pin_inserts_the_full_depth_without_force(pin_scene):
 
 def test_tilted_pin_jams_near_the_rim_and_does_not_creep(pin_scene):
     depth, force, saturated = _descend_into_hole(*pin_scene, tilt_deg=5.0)
-    assert 0.0005 < depth[-1] < 0.003                        # jammed ~1.5 mm in (vs060.md: ~1.1)
+    assert 0.0005 < depth[-1] < 0.003                        # jammed ~1.5 mm in (robots/vs060/sources.md: ~1.1)
     assert abs(depth[-1] - depth[-50]) < 5e-5                # no creep into the wall
     assert force[-1] > 100.0                                 # the servo presses hard: a real
     assert saturated > 0                                     # robot would stop; the sensor clips

@@ -126,7 +126,7 @@ def test_currents_are_quantized_and_noise_is_as_documented(sphere):
     np.testing.assert_allclose(currents / drive.current_lsb, np.rint(currents / drive.current_lsb), atol=1e-6)
     std = currents.std(axis=0)
     np.testing.assert_allclose(std, np.sqrt(drive.current_noise ** 2 + drive.current_lsb ** 2 / 12), rtol=0.1)
-    # 0.5-1 % of rated current, as vs060.md's range
+    # 0.5-1 % of rated current, as robots/vs060/sources.md's range
     assert np.all((drive.current_noise >= 0.005 * drive.rated_current)
                   & (drive.current_noise <= 0.01 * drive.rated_current))
 

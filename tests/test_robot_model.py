@@ -1,4 +1,4 @@
-"""The robot description: MuJoCo and Pinocchio agree, the numbers are those of vs060.md."""
+"""The robot description: MuJoCo and Pinocchio agree, the numbers are those of robots/vs060/sources.md."""
 
 from __future__ import annotations
 

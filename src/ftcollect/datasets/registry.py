@@ -16,7 +16,8 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ftcollect.datasets.release import SPLITS, ReleaseError, _sha256
+from ftcollect.datasets.release import SPLITS, sha256_of
+from ftcollect.errors import ReleaseError
 from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, SCHEMA
 
 
@@ -62,7 +63,7 @@ def verify(release: str | Path) -> list[str]:
         f = root / rel
         if not f.is_file():
             problems.append(f"{rel}: missing")
-        elif _sha256(f) != digest:
+        elif sha256_of(f) != digest:
             problems.append(f"{rel}: checksum differs from the manifest")
     listed = set(m.get("files", {})) | {"manifest.json"}
     for f in sorted(root.rglob("*")):

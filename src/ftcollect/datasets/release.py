@@ -1,6 +1,6 @@
 """`ftcollect convert`: logs -> a versioned Parquet release, split by episode.
 
-Layout (DESIGN.md, "Releases"):
+Layout (docs/architecture.md, "One frame, from the robot to a model"):
 
     <registry>/<name>/<version>/
       README.md        dataset card; HF `configs:` YAML, one config per recipe x IK class
@@ -29,7 +29,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from ftcollect import __version__
 from ftcollect.datasets.bags import TopicMapping, clean_stream, read_bag
@@ -41,7 +40,8 @@ from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
 from ftcollect.robots.tool import ToolInfo
-from ftcollect.schemas.frames import FLOAT_COLUMNS, FRAME_FORMAT_VERSION, Q, QD, SCHEMA, TRUE_WRENCH
+from ftcollect.datasets.parquet import episode_table, moments, split_stats, write_split
+from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, Q, QD
 
 SPLITS = ("train", "validation", "test")
 _SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
@@ -61,7 +61,7 @@ class Episode:
     recipe: str
     ik_class: int
     table: pa.Table
-    moments: tuple              # per float column: count, mean, M2, min, max (see _moments)
+    moments: tuple              # per float column: count, mean, M2, min, max (parquet.moments)
     source: dict
     dropped: dict[str, int]
 
@@ -74,7 +74,7 @@ class ReleaseSummary:
     dropped: dict[str, int]
 
 
-def _sha256(path: Path) -> str:
+def sha256_of(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -168,34 +168,12 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
     dropped.update({f"repaired: {k}": v for k, v in repaired.items()})
     recipe = str(meta.get("recipe", "unknown"))
     ik_class = int(meta.get("ik_class", 0))
-    table, floats = _episode_table(episode_id, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
+    table, floats = episode_table(episode_id, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
                                    q, qd, qdd, current, wrench, true_w)
     source = {"file": path.name, "frames": len(t), "episode": episode_id,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash"),
               "ft_bias": None if bias is None else [float(b) for b in bias]}
-    return Episode(episode_id, recipe, ik_class, table, _moments(floats), source, dict(dropped))
-
-
-def _episode_table(episode_id: str, recipe: str, ik_class: int, time: np.ndarray, q: np.ndarray,
-                   qd: np.ndarray, qdd: np.ndarray, current: np.ndarray, wrench: np.ndarray,
-                   true_w: np.ndarray | None) -> tuple[pa.Table, np.ndarray]:
-    """The frame table of one episode (schemas/frames.py) and its float columns as (n, k)."""
-    n = len(time)
-    cols: dict[str, object] = {
-        "episode": pa.array([episode_id] * n, pa.string()),
-        "frame": pa.array(np.arange(n, dtype=np.int32)),
-        "time": pa.array(np.asarray(time, dtype=float)),
-        "recipe": pa.array([recipe] * n, pa.string()),
-        "ik_class": pa.array(np.full(n, ik_class, dtype=np.int16)),
-    }
-    floats = np.empty((n, len(FLOAT_COLUMNS)))
-    for k, values in enumerate((q, qd, qdd, current, wrench, true_w if true_w is not None else np.full((n, 6), np.nan))):
-        floats[:, 6 * k: 6 * k + 6] = values
-    columns = np.asfortranarray(floats)                    # one contiguous column each
-    for k, c in enumerate(FLOAT_COLUMNS):
-        cols[c] = pa.array(columns[:, k]) if true_w is not None or c not in TRUE_WRENCH \
-            else pa.nulls(n, pa.float64())
-    return pa.table(cols, schema=SCHEMA), floats
+    return Episode(episode_id, recipe, ik_class, table, moments(floats), source, dict(dropped))
 
 
 def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions) -> list[Episode]:
@@ -208,7 +186,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
     tool = ToolInfo(name=None, mass=mapping.tool_mass, com=np.asarray(mapping.tool_com, dtype=float),
                     tip=np.zeros(3))
     classes = load_ik_classes() if mapping.robot == "vs060" and mapping.ik_class == 0 else None
-    digest = _sha256(path) if path.is_file() else None
+    digest = sha256_of(path) if path.is_file() else None
     out = []
     for k, seg in enumerate(bag.segments):
         episode_id = f"{stem}_seg{k:03d}"
@@ -221,7 +199,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
             labels = [classify(q, classes, ik) for q in seg.position[:: max(1, len(seg.position) // 20)]]
             found = [c for c in labels if c is not None]
             ik_class = max(set(found), key=found.count) if found else 0
-        table, floats = _episode_table(episode_id, mapping.recipe, ik_class, seg.time - seg.time[0],
+        table, floats = episode_table(episode_id, mapping.recipe, ik_class, seg.time - seg.time[0],
                                        seg.position, qd, qdd, seg.current, wrench, None)
         source = {"file": path.name, "frames": len(seg.time), "episode": episode_id,
                   "segment": [float(seg.time[0]), float(seg.time[-1])]}
@@ -230,7 +208,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
         dropped = dict(bag.dropped) if k == 0 else {}
         if k == 0:
             dropped.update({f"repaired: {r}": n for r, n in bag.repaired.items()})
-        out.append(Episode(episode_id, mapping.recipe, ik_class, table, _moments(floats), source, dropped))
+        out.append(Episode(episode_id, mapping.recipe, ik_class, table, moments(floats), source, dropped))
     return out
 
 
@@ -256,37 +234,6 @@ def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float])
         for e in order[i:i + c]:
             out[e] = split
         i += c
-    return out
-
-
-def _moments(floats: np.ndarray) -> tuple:
-    """Per column of (n, columns), nulls (NaN) left out: count, mean, M2 = sum of squared
-    deviations, min, max; combined across episodes by _combine (Chan et al.)."""
-    finite = np.isfinite(floats)
-    count = finite.sum(axis=0).astype(float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        x = np.where(finite, floats, 0.0)
-        mean = np.where(count > 0, x.sum(axis=0) / count, 0.0)
-        m2 = np.where(finite, (floats - mean) ** 2, 0.0).sum(axis=0)
-    lo = np.where(finite, floats, np.inf).min(axis=0)
-    hi = np.where(finite, floats, -np.inf).max(axis=0)
-    return count, mean, m2, lo, hi
-
-
-def _stats(parts: list[tuple]) -> dict:
-    """count, mean, std, min, max per float column over the episodes' moments."""
-    count, mean, m2, lo, hi = (np.array(v, dtype=float) for v in parts[0])
-    for c2, mean2, m22, lo2, hi2 in parts[1:]:
-        total = count + c2
-        with np.errstate(invalid="ignore", divide="ignore"):
-            delta = mean2 - mean
-            mean = np.where(total > 0, mean + delta * c2 / total, 0.0)
-            m2 = m2 + m22 + np.where(total > 0, delta ** 2 * count * c2 / total, 0.0)
-        count, lo, hi = total, np.minimum(lo, lo2), np.maximum(hi, hi2)
-    out = {}
-    for k, c in enumerate(FLOAT_COLUMNS):
-        out[c] = ({"count": int(count[k]), "mean": float(mean[k]), "std": float(np.sqrt(m2[k] / count[k])),
-                   "min": float(lo[k]), "max": float(hi[k])} if count[k] else {"count": 0})
     return out
 
 
@@ -379,7 +326,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     from concurrent.futures import ThreadPoolExecutor
 
     with ThreadPoolExecutor(max_workers=1) as hasher:
-        digests = hasher.map(_sha256, files)
+        digests = hasher.map(sha256_of, files)
         episodes = [episode_from_log(f, options, cache) for f in files]
         for e, digest in zip(episodes, digests):
             e.source["sha256"] = digest
@@ -417,13 +364,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                 chosen = sorted((e for e in eps if split_of[e.id] == split), key=lambda e: e.id)
                 if not chosen:
                     continue
-                table = pa.concat_tables([e.table for e in chosen])
-                out = tmp / "data" / config / f"{split}-00000-of-00001.parquet"
-                out.parent.mkdir(parents=True, exist_ok=True)
-                pq.write_table(table, out, compression="zstd", compression_level=1,
-                               use_dictionary=["episode", "recipe"], row_group_size=100_000)
-                frames[config][split] = table.num_rows
-                stats[config][split] = _stats([e.moments for e in chosen])
+                frames[config][split] = write_split([e.table for e in chosen], tmp / "data" / config, split)
+                stats[config][split] = split_stats([e.moments for e in chosen])
         manifest = {
             "format_version": FRAME_FORMAT_VERSION, "name": name, "version": version,
             "ftcollect_version": __version__,
@@ -444,7 +386,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         plotter.shutdown()
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
         (tmp / "README.md").write_text(_card(name, version, frames))
-        manifest["files"] = {str(f.relative_to(tmp)): _sha256(f) for f in sorted(tmp.rglob("*")) if f.is_file()}
+        manifest["files"] = {str(f.relative_to(tmp)): sha256_of(f) for f in sorted(tmp.rglob("*")) if f.is_file()}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         os.rename(tmp, final)
     except BaseException:

@@ -11,8 +11,8 @@ all 8 solutions come with their branch:
   theta3 = -atan2(a2, c3), "down" otherwise;
 - wrist: "noflip" for theta5 >= 0, "flip" for theta5 < 0 (theta4 + pi, -theta5, theta6 - pi).
 
-Parameters for the VS060 are in robots/vs060/params.toml ([opw]); vs060.md checked them
-against the URDF's forward kinematics.
+Parameters for the VS060 are in robots/vs060/params.toml ([opw]); robots/vs060/sources.md
+checked them against the URDF's forward kinematics.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ Contact groups (contype/conaffinity bits): robot links and the sensor housing ar
 fixtures 2, tool geoms 4. Robot links collide with each other and with fixtures; tool geoms
 collide with robot links dynamically and with fixtures only through explicit <pair>s, so
 that every tool/fixture pair carries its own contact parameters (stiff for the pin in the
-hole, soft for a sphere sliding on the plate; see vs060.md).
+hole, soft for a sphere sliding on the plate; see vs060/sources.md).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ class ContactParams:
     rolling: float = 0.0001
 
 
-# Measured on this stack (vs060.md, "What MuJoCo needs for these contacts"): the pin in a
+# Measured with MuJoCo 4.0 (vs060/sources.md, "What MuJoCo needs for these contacts"): the pin in a
 # 20.1 mm ring of boxes needs the stiff settings, a sphere sliding on steel chatters unless
 # the pair is softer. The pin on a flat surface is between the two (estimate), and
 # overdamped: at solref (0.02, 1) a tilted pin's edge chatters while it slides under force

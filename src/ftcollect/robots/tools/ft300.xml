@@ -1,6 +1,6 @@
 <!--
   Robotiq FT 300-like wrist force/torque sensor, mounted on the flange.
-  75 mm diameter, 37.5 mm high, 0.300 kg with its centre of mass 17 mm along z (vs060.md).
+  75 mm diameter, 37.5 mm high, 0.300 kg with its centre of mass 17 mm along z (vs060/sources.md).
   The housing is the robot side; the measurement frame ft_frame sits on its tool-side face,
   and whatever is mounted there (the tool body) is what the sensor weighs and measures.
   Inertia: solid cylinder of that mass and size.
