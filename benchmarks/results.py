@@ -49,12 +49,17 @@ def machine() -> str:
 
 
 def commit() -> str:
+    """The commit measured: HEAD, "-dirty" when the code (src/, the benchmark scripts)
+    differs from it; documents, RESULTS.md included, do not count."""
+    root = Path(__file__).resolve().parent.parent
     try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=Path(__file__).parent,
-                             capture_output=True, text=True, check=True)
-        return out.stdout.strip()
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                              check=True).stdout.strip()
+        changed = subprocess.run(["git", "status", "--porcelain", "--", "src", "benchmarks/*.py"], cwd=root,
+                                 capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return head + ("-dirty" if changed else "")
 
 
 def record(name: str, lines: list[str], command: str | None = None) -> None:

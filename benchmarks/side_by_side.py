@@ -26,7 +26,7 @@ import tempfile
 from collections import defaultdict
 from pathlib import Path
 
-from results import record
+from results import commit, record
 
 ROOT = Path(__file__).resolve().parent.parent
 FIGURE = re.compile(r"(\d[\d,]*(?:\.\d+)?)\s*(x\b|frames/s|instructions/frame)")
@@ -65,8 +65,7 @@ def main() -> None:
         ap.error("name the benchmark script, e.g. bench_sim.py --seconds 30")
     base = subprocess.run(["git", "rev-parse", "--short", args.base], cwd=ROOT, capture_output=True, text=True,
                           check=True).stdout.strip()
-    head = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True, text=True,
-                          check=True).stdout.strip()
+    head = commit()
     values: dict[str, dict[str, list[float]]] = {"base": defaultdict(list), "head": defaultdict(list)}
     with tempfile.TemporaryDirectory() as tmp:
         worktree = Path(tmp) / "base"
