@@ -46,6 +46,16 @@ def test_every_episode_starts_and_ends_with_the_same_events_and_its_result_is_it
     assert log.event_times(f"{recipe}_start")[0] <= log.topics["/joint_states"].time[0]
 
 
+@pytest.mark.parametrize("recipe", sorted(RUNS))
+def test_the_same_seed_gives_the_same_log_bytes(recipe, tmp_path, seed_offset):
+    """On one machine with one set of library versions (README, "Reproducibility")."""
+    run, config_type, _ = RUNS[recipe]
+    config = config_type(ik_class=1, frames=800, episode_frames=800, seed=20 + seed_offset)
+    a = run(config, tmp_path / "a", sim_backend).episodes[0].path
+    b = run(config, tmp_path / "b", sim_backend).episodes[0].path
+    assert a.name == b.name and a.read_bytes() == b.read_bytes()
+
+
 def test_an_episode_that_cannot_reach_its_start_ends_with_the_reason_logged(tmp_path):
     # IK class 1 with its nominal posture folded into the table: no path reaches it
     text = data_path("vs060", "ik_classes.toml").read_text()
