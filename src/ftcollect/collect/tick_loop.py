@@ -18,7 +18,7 @@ import numpy as np
 from ftcollect.control.safety import SafetyMonitor
 from ftcollect.errors import SetpointError
 from ftcollect.logfile import LogWriter
-from ftcollect.robot import GroundTruth, Robot, RobotState
+from ftcollect.robot import GroundTruth, Robot
 
 
 def stamp_ns(stamp: float) -> int:
@@ -42,10 +42,6 @@ class TickLoop:
         self.frames = 0
         self.stop: str | None = None
         self._truth = robot.true_external_wrench if isinstance(robot, GroundTruth) else None
-
-    @property
-    def state(self) -> RobotState:
-        return self.robot.read_state()
 
     @property
     def done(self) -> bool:

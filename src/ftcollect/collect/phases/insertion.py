@@ -105,6 +105,7 @@ def insert(ep: Episode, fc: ForceController, trial: Trial, settings: InsertionSe
 
 def _inserting(ep: Episode, fc: ForceController, trial: Trial, settings: InsertionSettings, periods: int,
                stall: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    unstick_after, backoff = int(round(UNSTICK_S / ep.period)), int(round(BACKOFF_S / ep.period))
     for _ in range(periods):
         s = ep.robot.read_state()
         tip = fc.ik.pose(s.position)[1]
@@ -136,17 +137,16 @@ def _inserting(ep: Episode, fc: ForceController, trial: Trial, settings: Inserti
             trial.outcome = "jammed"
             return
         if trial.phase == "insert":
-            _unstick(ep, trial, settings)
+            _unstick(ep, trial, settings, unstick_after, backoff)
         trial.k += 1
         yield fc.command(s, (trial.rotation, trial.p), ep.reference)
     trial.outcome = "timeout"
 
 
-def _unstick(ep: Episode, trial: Trial, settings: InsertionSettings) -> None:
-    """Stuck in the bore (no progress for UNSTICK_S): pull back gently for BACKOFF_S, which
-    reverses the walls' friction and the moment it puts on the pin (pushed on, that moment
-    turns the pin into a wedge), then push on."""
-    unstick_after, backoff = int(round(UNSTICK_S / ep.period)), int(round(BACKOFF_S / ep.period))
+def _unstick(ep: Episode, trial: Trial, settings: InsertionSettings, unstick_after: int, backoff: int) -> None:
+    """Stuck in the bore (no progress for `unstick_after` periods, UNSTICK_S): pull back
+    gently for `backoff` periods (BACKOFF_S), which reverses the walls' friction and the
+    moment it puts on the pin (pushed on, that moment turns the pin into a wedge), then push on."""
     if trial.k == trial.backoff_until:
         ep.reference[2] = settings.push
         trial.unstuck_k = trial.k
