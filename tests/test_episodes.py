@@ -22,7 +22,7 @@ RUNS = {
     "fsds": (collect_fsds, FsdsConfig, ()),
     "csds": (collect_csds, CsdsConfig, ("contacts", "no_contact", "references")),
     "hgds": (collect_hgds, HgdsConfig, ()),
-    "pids": (collect_pids, PidsConfig, ("trials", "inserted", "failed")),
+    "pids": (collect_pids, PidsConfig, ("trials", "inserted", "failed", "unreachable", "unfinished")),
 }
 
 

@@ -193,22 +193,6 @@ def test_writer_refuses_to_overwrite(tmp_path):
     assert r.complete and r.messages == 2                     # joint states + command
 
 
-def test_ctrl_c_finishes_the_current_log_cleanly(tmp_path):
-    proc = _fsds_in_background(tmp_path, "60s", lambda done, active: active and active[0].stat().st_size > 100_000)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert "Aborted" in err.decode()
-    assert not list(tmp_path.glob("*.active"))
-    logs = list(tmp_path.glob("*.mcap"))
-    assert len(logs) == 1
-    with open(logs[0], "rb") as f:
-        reader = make_reader(f, validate_crcs=True)
-        stats = reader.get_summary().statistics
-        events = [m for _, _, m in reader.iter_messages(topics=["/events"])]
-    assert stats.channel_message_counts and stats.message_count > 1000
-    assert b"fsds_start" in events[0].data and b"fsds_end" in events[-1].data   # the end, written on the way out
-
-
 def _records(path):
     """(messages in file order, index entries that do not point at their message)."""
     messages, bad, chunk = [], 0, b""

@@ -101,14 +101,17 @@ def scene(config_path: str | None, tool: str | None, out: str, force: bool) -> N
                    f"tip {np.round(t.tip, 4).tolist()} m (sensor frame)")
 
 
-def _parse_duration(text: str) -> float:
-    """'90', '90s', '10m', '2.5h' -> seconds."""
+def _parse_duration(text: str, option: str = "--duration") -> float:
+    """'90', '90s', '10m', '2.5h' -> seconds (a bare number is seconds)."""
     units = {"s": 1.0, "m": 60.0, "h": 3600.0}
     t = text.strip().lower()
     try:
-        return float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
+        seconds = float(t[:-1]) * units[t[-1]] if t and t[-1] in units else float(t)
     except ValueError as exc:
-        raise click.BadParameter(f"{text!r} is not a duration like 90s, 10m or 2h") from exc
+        raise click.BadParameter(f"{text!r} is not a duration like 90s, 10m or 2h", param_hint=option) from exc
+    if not seconds > 0 or seconds == float("inf"):
+        raise click.BadParameter(f"{text!r}: give a positive duration like 90s, 10m or 2h", param_hint=option)
+    return seconds
 
 
 def _options(*options):
@@ -120,18 +123,35 @@ def _options(*options):
     return wrap
 
 
+def _interruptible(command):
+    """From its first line, Ctrl-C and SIGTERM stop the command under control (a recipe ends
+    its open episodes "interrupted", collect/interrupt.py) instead of raising KeyboardInterrupt."""
+    import functools
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        from ftcollect.collect.interrupt import handle_signals
+
+        with handle_signals():
+            return command(*args, **kwargs)
+    return run
+
+
 def _recipe_options(tool: str):
     """The options every collection recipe takes."""
     return _options(
+        _interruptible,
         click.option("--ik-class", type=int, required=True, help="IK class id (see the class file)."),
-        click.option("--duration", default=None, help="Robot time to record, e.g. 10m, 90s, 2h."),
+        click.option("--duration", default=None,
+                     help="Robot time to record: 90s, 10m, 2h (a bare number is seconds). [default: 60s]"),
         click.option("--frames", type=click.IntRange(min=1), default=None,
                      help="Frames to record (instead of --duration)."),
         click.option("--episode", "episode_s", default="60s", show_default=True,
-                     help="Length of one episode (one log)."),
+                     help="Length of one episode (one log), as --duration."),
         click.option("--seed", type=int, default=0, show_default=True),
         click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True),
-        click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True),
+        click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+                     help="Episodes run at once, one process each (at most the CPU cores help)."),
         click.option("--control-rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True,
                      help="Hz"),
         click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default=tool, show_default=True),
@@ -145,32 +165,57 @@ def _frames(duration: str | None, frames: int | None, episode_s: str, control_ra
     if duration is not None and frames is not None:
         raise click.UsageError("give --duration or --frames, not both")
     period = 1.0 / control_rate
-    total = frames if frames is not None else int(round(_parse_duration(duration or "60s") / period))
-    return period, total, max(1, int(round(_parse_duration(episode_s) / period)))
+    total = frames if frames is not None else max(1, int(round(_parse_duration(duration or "60s") / period)))
+    return period, total, max(1, int(round(_parse_duration(episode_s, "--episode") / period)))
+
+
+def _check_workers(workers: int) -> None:
+    import os
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if workers > cores:
+        click.echo(f"warning: --workers {workers} on {cores} CPU core(s): the episodes share the cores, each "
+                   f"runs slower and the run is no faster than with --workers {cores}", err=True)
+
+
+# how a recipe's tallies read in its summary
+_COUNT_WORDS = {"unfinished": "unfinished (the episode ended mid-trial)",
+                "unreachable": "skipped (no reachable start pose)"}
 
 
 def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: int, seed: int, workers: int,
              out_dir: str, run) -> None:
-    """Run a recipe with a progress bar and print what it did."""
+    """Run a recipe with a progress display and print what it did; an interrupted run exits
+    with 130 (SIGINT) or 143 (SIGTERM) after saying what was written."""
     import time
+
+    from ftcollect.collect.interrupt import EXIT_STATUS
+    from ftcollect.progress import Progress
 
     click.echo(f"{name}: IK class {ik_class}, {total} frames ({total * period:g} s of robot time) in "
                f"{n_episodes} episode(s), seed {seed}, {workers} worker(s) -> {out_dir}")
     begin = time.perf_counter()
-    with click.progressbar(length=total, label="frames", show_eta=True) as bar:
-        summary = run(lambda r: bar.update(r.frames))
+    with Progress(total, "frames", name) as bar:
+        summary = run(bar.set)
     wall = time.perf_counter() - begin
-    counts = sorted({k for e in summary.episodes for k in e.counts})
-    extra = "".join(f", {k.replace('_', ' ')} {summary.count(k)}" for k in counts)
-    click.echo(f"episodes {len(summary.episodes)}, frames {summary.frames}, "
-               f"segments {sum(e.segments for e in summary.episodes)}, plan failures "
-               f"{sum(e.plan_failures for e in summary.episodes)}{extra}; {summary.frames * period:.1f} s of "
+    episodes = summary.episodes
+    counts = [k for k in dict.fromkeys(k for e in episodes for k in e.counts)]
+    extra = "".join(f", {_COUNT_WORDS.get(k, k.replace('_', ' '))} {summary.count(k)}" for k in counts)
+    click.echo(f"episodes {len(summary.written)}, frames {summary.frames}, "
+               f"segments {sum(e.segments for e in episodes)}, plan failures "
+               f"{sum(e.plan_failures for e in episodes)}{extra}; {summary.frames * period:.1f} s of "
                f"robot time in {wall:.1f} s = {summary.frames * period / wall:.0f}x real time")
-    for e in summary.episodes:
-        if e.stop_reason:
+    for e in episodes:
+        if e.stop_reason and e.written:
             click.echo(f"  episode {e.index} stopped: {e.stop_reason}")
-    for e in summary.episodes:
+    for e in summary.written:
         click.echo(f"  wrote {e.path} ({e.frames} frames)")
+    if summary.interrupted:
+        open_ = [e for e in episodes if e.stop_reason == "interrupted" and e.written]
+        cut = "".join(f"; episode {e.index} ended at frame {e.frames} (its log says \"interrupted\")" for e in open_)
+        click.echo(f"{name} interrupted by {summary.interrupted}: wrote {len(summary.written)} of {n_episodes} "
+                   f"logs, {summary.frames} frames{cut}; nothing left unfinished", err=True)
+        raise SystemExit(EXIT_STATUS.get(summary.interrupted, 1))
 
 
 def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any], **options: Any) -> None:
@@ -181,6 +226,7 @@ def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any
 
     c = common
     period, total, per_episode = _frames(c["duration"], c["frames"], c["episode_s"], c["control_rate"])
+    _check_workers(c["workers"])
     config = config_type(ik_class=c["ik_class"], frames=total, seed=c["seed"], control_period=period,
                          episode_frames=per_episode, tool=c["tool"], classes_file=c["classes_file"], **options)
     workers, out_dir = c["workers"], c["out_dir"]
@@ -220,8 +266,8 @@ def csds(hold_s: str, force_range: str, redraw_s: str, **common: Any) -> None:
     episode (simulated robot)."""
     from ftcollect.collect.csds import CsdsConfig, collect_csds
 
-    _run_recipe("csds", CsdsConfig, collect_csds, common, hold_s=_parse_duration(hold_s),
-                force_range=_force_range(force_range), redraw_s=_parse_duration(redraw_s))
+    _run_recipe("csds", CsdsConfig, collect_csds, common, hold_s=_parse_duration(hold_s, "--hold"),
+                force_range=_force_range(force_range), redraw_s=_parse_duration(redraw_s, "--redraw"))
 
 
 @main.command("hgds")

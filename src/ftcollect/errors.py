@@ -52,6 +52,16 @@ class RecipeError(FtcollectError):
     """A recipe cannot run as configured."""
 
 
+class Interrupted(BaseException):
+    """Ctrl-C or SIGTERM asked the run to stop (collect/interrupt.py). Not an error of the
+    input, so not an FtcollectError: nothing that handles errors may swallow it. The episode
+    it reaches ends with stop "interrupted", its log whole."""
+
+    def __init__(self, signal_name: str) -> None:
+        super().__init__(signal_name)
+        self.signal_name = signal_name
+
+
 # -- logs ------------------------------------------------------------------------------------
 class LogError(FtcollectError):
     """A log cannot be written or read as an ftcollect log (missing, damaged, foreign, or of

@@ -19,7 +19,7 @@ import numpy as np
 from ftcollect.collect.config import RecipeConfig
 from ftcollect.collect.tick_loop import TickLoop, stamp_ns
 from ftcollect.control.safety import SafetyMonitor
-from ftcollect.errors import IKError, PlanningError, RecipeError
+from ftcollect.errors import IKError, Interrupted, PlanningError, RecipeError
 from ftcollect.logfile import LogWriter
 from ftcollect.planners import ArmIK, CollisionChecker, IKClass, JointLimits, JointPlanner
 from ftcollect.robot import Backend, GroundTruth
@@ -60,6 +60,7 @@ class EpisodeResult:
     stop_reason: str | None
     wall_s: float
     counts: dict[str, int] = field(default_factory=dict)   # recipe-specific tallies
+    written: bool = True              # False: interrupted before its first frame, so no log
 
 
 def log_path(out_dir: Path, recipe: str, config: RecipeConfig, spec: EpisodeSpec) -> Path:
@@ -87,7 +88,8 @@ class Episode:
     opens the log; leaving (also on an error or Ctrl-C) lets go of the tool, writes the end
     event RECIPE_end (frames, stop, segments, plan_failures and the recipe's counts), and
     closes the log and the robot. A planning, IK or recipe error inside ends the episode with that error as its
-    stop reason. Attributes:
+    stop reason; a Ctrl-C or SIGTERM (Interrupted) with stop "interrupted", and an episode
+    interrupted before its first recorded frame leaves no log. Attributes:
 
     model, robot, operator: from the backend, for the episode's scene and seed
     checker, planner, ik: collision checking, joint planning and IK on that scene
@@ -124,6 +126,7 @@ class Episode:
         self.counts = {name: 0 for name in counts}
         self.stop: str | None = None
         self.frames = 0
+        self.written = True                 # False: interrupted before its first frame, no log
 
     @property
     def done(self) -> bool:
@@ -155,22 +158,29 @@ class Episode:
 
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> bool:
+        interrupted = kind is not None and issubclass(kind, Interrupted)
         stopped = kind is not None and issubclass(kind, STOPS)
         try:
             self.frames = self.loop.frames
-            self.stop = (str(exc) if stopped else None) or self.loop.stop
+            self.stop = "interrupted" if interrupted else (str(exc) if stopped else None) or self.loop.stop
             self.operator.hands_off()
-            self.log.event(stamp_ns(self.robot.read_state().stamp), f"{self.recipe}_end", frames=self.frames,
-                           stop=self.stop, segments=self.segments, plan_failures=self.plan_failures, **self.counts)
+            if interrupted and self.frames == 0:
+                self.written = False
+                self.log.discard()           # nothing recorded yet: no file
+            else:
+                self.log.event(stamp_ns(self.robot.read_state().stamp), f"{self.recipe}_end", frames=self.frames,
+                               stop=self.stop, segments=self.segments, plan_failures=self.plan_failures,
+                               **self.counts)
         finally:
             try:
                 self.log.__exit__(kind, exc, tb)
             finally:
                 self.robot.__exit__(kind, exc, tb)
-        return stopped
+        return stopped or interrupted
 
     def result(self, **counts: int) -> EpisodeResult:
         """What the episode did (after it ended); `counts` adds tallies its log does not hold."""
         return EpisodeResult(index=self.spec.index, path=self.path, frames=self.frames, segments=self.segments,
                              plan_failures=self.plan_failures, stop_reason=self.stop,
-                             wall_s=time.perf_counter() - self.begin, counts={**self.counts, **counts})
+                             wall_s=time.perf_counter() - self.begin, counts={**self.counts, **counts},
+                             written=self.written)

@@ -117,7 +117,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
     insertion trials hole after hole until spec.frames are recorded."""
     c = _class_with_holes(config)
     with Episode("pids", config, spec, out_dir, backend, c, c.scene(config.tool), reference_frame="pin_tip",
-                 counts=("trials", "inserted", "failed")) as ep:
+                 counts=("trials", "inserted", "failed", "unreachable", "unfinished")) as ep:
         holes = list(c.holes)
         rot, p_start, q_start, drawn = _start_pose(ep, config, c, holes[0])
         approach(ep, q_start, "the first hole")
@@ -131,6 +131,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                 rot, p_start, q_start, drawn = _start_pose(ep, config, c, hole)
                 if not move(ep, q_start):
                     ep.counts["trials"] += 1           # unreachable this time: the next hole
+                    ep.counts["unreachable"] += 1
                     continue
             lower(ep, fc, rot, p_start, PRE_HEIGHT, config.retract_speed)
             if ep.done:
@@ -142,6 +143,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
                           rotation=rot, p=p_start)
             insert(ep, fc, trial, config)
             if trial.outcome is None:                       # the episode ended mid-trial
+                ep.counts["unfinished"] += 1
                 break
             ok = trial.outcome == "inserted"
             ep.counts["inserted" if ok else "failed"] += 1

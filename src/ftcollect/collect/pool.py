@@ -1,5 +1,6 @@
 """Running a recipe's episodes: the output checks, then every episode in this process or in
-`workers` forked ones, in order, with progress; and what the run did (RunSummary).
+`workers` forked ones, in order, with progress; and what the run did (RunSummary). Ctrl-C
+and SIGTERM stop the run under control (interrupt.py).
 
 Episodes are independent and seeded from (run seed, index) only, so the logs are the same
 bytes with any number of workers.
@@ -8,13 +9,15 @@ bytes with any number of workers.
 from __future__ import annotations
 
 import multiprocessing as mp
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.context import BaseContext
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypeVar
 
+from ftcollect.collect import interrupt, tick_loop
 from ftcollect.collect.config import RecipeConfig
 from ftcollect.collect.episode import EpisodeResult, EpisodeSpec, episode_specs, log_path
 from ftcollect.errors import LogError
@@ -23,14 +26,21 @@ from ftcollect.robot import Backend
 C = TypeVar("C", bound=RecipeConfig)
 # a recipe's episode: a module-level function (worker processes receive it by name)
 RunEpisode = Callable[[C, EpisodeSpec, Path, Backend], EpisodeResult]
-Progress = Callable[[EpisodeResult], None]
+Progress = Callable[[int], None]       # called with the frames recorded so far
 
 
 @dataclass(frozen=True)
 class RunSummary:
-    episodes: list[EpisodeResult]
+    episodes: list[EpisodeResult]     # those that ran, in order (an interrupted run: fewer than planned)
     wall_s: float
     control_period: float
+    interrupted: str | None = None    # the signal that stopped the run ("SIGINT", "SIGTERM"), or None
+    planned: int = 0                  # the episodes of the run
+
+    @property
+    def written(self) -> list[EpisodeResult]:
+        """The episodes that left a log."""
+        return [e for e in self.episodes if e.written]
 
     @property
     def frames(self) -> int:
@@ -61,28 +71,97 @@ def check_output(out_dir: Path, paths: Sequence[Path]) -> None:
 def collect(run_episode: RunEpisode[C], recipe: str, config: C, out_dir: str | Path, backend: Backend, *,
             workers: int = 1, progress: Progress | None = None) -> RunSummary:
     """Check the output, then run every episode of `config` with the recipe's
-    `run_episode(config, spec, out_dir, backend)` in `workers` processes."""
+    `run_episode(config, spec, out_dir, backend)` in `workers` processes. `progress` is
+    called now and then with the frames recorded so far.
+
+    Ctrl-C or SIGTERM (in this process or sent to the workers) stops the run under control
+    (interrupt.py): the open episodes end "interrupted" with their logs whole, the others
+    are not begun, and the summary says which signal stopped it."""
     out = Path(out_dir)
     specs = episode_specs(config.seed, config.frames, config.episode_frames)
     check_output(out, [log_path(out, recipe, config, s) for s in specs])
     jobs = [(run_episode, config, spec, out, backend) for spec in specs]
     begin = time.perf_counter()
     results: list[EpisodeResult] = []
-    if workers <= 1:
-        for job in jobs:
-            results.append(_run_job(job))
-            if progress:
-                progress(results[-1])
-    else:
-        with _pool_context().Pool(workers) as pool:
-            for r in pool.imap(_run_job, jobs):
-                results.append(r)
-                if progress:
-                    progress(r)
-    return RunSummary(episodes=results, wall_s=time.perf_counter() - begin, control_period=config.control_period)
+    counter = _pool_context().Value("q", 0)
+    with interrupt.handle_signals(), _Poller(counter, progress):
+        if workers <= 1:
+            tick_loop.recorded = counter
+            try:
+                for job in jobs:
+                    r = _run_job(job)
+                    if r is None:
+                        break
+                    results.append(r)
+            finally:
+                tick_loop.recorded = None
+        else:
+            pool = _pool_context().Pool(workers, initializer=_init_worker, initargs=(counter,))
+            try:
+                pending = pool.imap(_run_job, jobs)
+                forwarded = False
+                while True:
+                    try:
+                        r = pending.next(timeout=0.2)
+                    except mp.TimeoutError:
+                        r = None
+                    except StopIteration:
+                        break
+                    if r is not None:
+                        results.append(r)
+                    if interrupt.requested() and not forwarded:
+                        # the signal may have reached this process only: the workers end
+                        # their open episodes and begin no other
+                        interrupt.forward(p.pid for p in getattr(pool, "_pool", ()))
+                        forwarded = True
+                pool.close()                 # every job is done: the workers exit
+                pool.join()
+            finally:
+                # an error in an episode: stop the others now. The workers record SIGTERM
+                # (Pool.terminate's signal) as a stop request, so they are killed instead
+                for p in getattr(pool, "_pool", ()):
+                    if p.exitcode is None:
+                        p.kill()
+                pool.terminate()
+        stopped_by = interrupt.requested()
+    return RunSummary(episodes=results, wall_s=time.perf_counter() - begin, control_period=config.control_period,
+                      interrupted=stopped_by, planned=len(specs))
 
 
-def _run_job(job: tuple[RunEpisode, RecipeConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult:
+class _Poller:
+    """Calls progress(frames so far) every 0.25 s from a thread while the run goes on."""
+
+    def __init__(self, counter: Any, progress: Progress | None) -> None:
+        self.counter, self.progress = counter, progress
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._poll, daemon=True)
+
+    def _poll(self) -> None:
+        assert self.progress is not None
+        while not self._done.wait(0.25):
+            self.progress(self.counter.value)
+        self.progress(self.counter.value)
+
+    def __enter__(self) -> _Poller:
+        if self.progress is not None:
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
+        if self.progress is not None:
+            self._thread.join()
+
+
+def _init_worker(counter: Any) -> None:
+    interrupt.install()
+    tick_loop.recorded = counter
+
+
+def _run_job(job: tuple[RunEpisode, RecipeConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult | None:
+    """One episode, or None when a stop was asked for before it began."""
+    if interrupt.requested():
+        return None
     run_episode, config, spec, out_dir, backend = job
     return run_episode(config, spec, out_dir, backend)
 

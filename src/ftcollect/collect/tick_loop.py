@@ -6,19 +6,27 @@ the safety monitor and records each sample; `run(setpoints)` takes any iterable 
 so that a recipe can feed planned trajectories or setpoints a controller computes from the
 last state through the same loop. The loop knows when the episode is done (`done`): its
 frames are recorded, or it stopped (a safety stop, a refused setpoint). Without a log it
-only moves the robot (an unrecorded approach).
+only moves the robot (an unrecorded approach). A Ctrl-C or SIGTERM (collect/interrupt.py)
+raises Interrupted at the next period's boundary.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
+from ftcollect.collect import interrupt
 from ftcollect.control.safety import SafetyMonitor
-from ftcollect.errors import SetpointError
+from ftcollect.errors import Interrupted, SetpointError
 from ftcollect.logfile import LogWriter
 from ftcollect.robot import GroundTruth, Robot
+
+
+# frames recorded by this process's tick loops, shared with the run's parent for its progress
+# display (pool.py sets it: a multiprocessing.Value("q")); None: not counted
+recorded: Any = None
 
 
 def stamp_ns(stamp: float) -> int:
@@ -67,7 +75,11 @@ class TickLoop:
         frames = self.frames
         end = -1 if self.limit is None else self.limit
         ran = 0
+        stop_requested = interrupt.requested
         for q, qd in setpoints:
+            if stop_requested() is not None:
+                self._advance(frames)
+                raise Interrupted(stop_requested() or "SIGINT")
             try:
                 send(q, qd)
             except SetpointError as exc:
@@ -94,5 +106,11 @@ class TickLoop:
                 frames += 1
                 if frames == end:
                     break
-        self.frames = frames
+        self._advance(frames)
         return ran
+
+    def _advance(self, frames: int) -> None:
+        if recorded is not None and frames > self.frames:
+            with recorded.get_lock():
+                recorded.value += frames - self.frames
+        self.frames = frames

@@ -19,12 +19,15 @@ contact recipes). Message times are the robot's clock (ns); nothing holds wall-c
 
 Every episode's events begin with RECIPE_start {ik_class, episode} and end with RECIPE_end
 {frames, stop, segments, plan_failures, and the recipe's counts}; stop is null for an episode
-that recorded all its frames, else why it ended (a safety stop, a refused setpoint, no path).
+that recorded all its frames, "interrupted" for one that Ctrl-C or SIGTERM ended (its log is
+whole; an episode interrupted before its first frame leaves no log), else why it ended (a
+safety stop, a refused setpoint, no path).
 
 LOG_SCHEMA_VERSION is semantic: a reader reads every log of its major version (a minor
 version adds, never changes) and refuses any other with a message naming the version and
 the ftcollect that wrote it (`check_version`). 1.1: every RECIPE_end carries segments and
-plan_failures (1.0: fsds and csds only).
+plan_failures (1.0: fsds and csds only). 1.2: stop "interrupted"; pids_end counts its trials
+as inserted, failed, unreachable (no start pose) and unfinished (cut by the episode's end).
 """
 
 from __future__ import annotations
@@ -41,7 +44,7 @@ from ftcollect.errors import LogError
 from ftcollect.logfile.records import read_header
 from ftcollect.schemas import FixedLayout, typestore
 
-LOG_SCHEMA_VERSION = "1.1.0"
+LOG_SCHEMA_VERSION = "1.2.0"
 METADATA_NAME = "ftcollect"
 LIBRARY_PREFIX = "ftcollect"       # the MCAP header's library field: "ftcollect/VERSION"
 ACTIVE_SUFFIX = ".active"          # NAME.mcap.active while written; renamed NAME.mcap when closed

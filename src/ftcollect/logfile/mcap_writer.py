@@ -257,6 +257,7 @@ class McapWriter:
         self._end_time = max(self._end_time, end)
         self._chunks += 1
         self._open_chunk()
+        self._f.flush()          # the chunk reaches the operating system: a killed process loses only the next
 
     # -- the end ----------------------------------------------------------------------------
     def finish(self) -> None:

@@ -2,7 +2,8 @@
 
 A log is written as NAME.mcap.active and renamed to NAME.mcap on a clean close (also after
 Ctrl-C: the file is whole), so that other tools never pick up a half file. Chunks are small
-(CHUNK_SIZE), so a crash loses at most the chunk in memory; `recover()` salvages every
+(CHUNK_SIZE) and each goes to the operating system when it is full, so a crash or SIGKILL
+loses at most the chunk in memory; `recover()` salvages every
 complete chunk of an .active file. The log holds no wall-clock time: message times are the
 robot clock, so the same seed gives the same bytes (on the same machine and libraries).
 """
@@ -114,6 +115,14 @@ class LogWriter:
         self._file.close()
         self._writer = None
         os.replace(self.active, self.path)
+
+    def discard(self) -> None:
+        """Close and remove the unfinished file (an episode that recorded nothing)."""
+        if self._writer is None:
+            return
+        self._file.close()
+        self._writer = None
+        self.active.unlink(missing_ok=True)
 
     # -- writing ---------------------------------------------------------------------------
     def _add(self, topic: str, stamp_ns: int, data: bytes) -> None:

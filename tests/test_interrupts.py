@@ -1,0 +1,166 @@
+"""Ctrl-C, SIGTERM and SIGKILL at many instants of a real `ftcollect fsds` run, with 1 and 2
+workers: no traceback, one line saying what was written, every log closed whole with its end
+event (complete, or "interrupted" after at least one frame), no episode with no frame left as
+a file, nothing begun after the signal; a SIGKILL loses at most each open log's unfinished
+chunk."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
+
+from ftcollect.logfile import read_log, recover
+
+EXE = str(Path(sys.executable).parent / "ftcollect")
+EPISODE_FRAMES = 1000
+RUN = ["fsds", "--ik-class", "1", "--duration", "10m", "--episode", "10s"]
+
+
+@dataclass(frozen=True)
+class Instant:
+    """When to send the signal: `delay` s after the `nth` file matching `what` appears
+    ("header": the command's first line; "active": a log opened; "final": a log closed, i.e.
+    an episode boundary); to the process group (as Ctrl-C in a terminal) or the parent only."""
+    what: str
+    nth: int
+    delay: float
+    sig: signal.Signals
+    group: bool = True
+
+    def __str__(self) -> str:
+        return f"{self.sig.name}-{self.what}{self.nth}+{self.delay}s-{'group' if self.group else 'parent'}"
+
+
+INSTANTS = [
+    Instant("header", 1, 0.0, signal.SIGINT),         # before any episode: while checking the run
+    Instant("active", 1, 0.0, signal.SIGINT),         # the first log just opened: no frame yet
+    Instant("active", 1, 0.4, signal.SIGINT),
+    Instant("active", 1, 0.8, signal.SIGTERM, group=False),
+    Instant("final", 1, 0.0, signal.SIGINT),          # an episode boundary
+    Instant("final", 2, 0.0, signal.SIGTERM, group=False),
+    Instant("final", 2, 0.02, signal.SIGINT),
+    Instant("final", 3, 0.2, signal.SIGTERM),
+    Instant("active", 2, 0.0, signal.SIGINT, group=False),
+    Instant("final", 1, 0.5, signal.SIGINT),
+]
+
+
+def _start(out: Path, workers: int) -> subprocess.Popen:
+    return subprocess.Popen([EXE, *RUN, "--workers", str(workers), "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def _signal_at(proc: subprocess.Popen, out: Path, at: Instant, lines: list[str]) -> bool:
+    """Wait for the instant and send the signal; False if the run ended first."""
+    deadline = time.monotonic() + 120
+    seen: set[str] = set()              # the files of the kind, ever seen
+    while time.monotonic() < deadline and proc.poll() is None:
+        if at.what == "header":
+            found = len(lines)
+        else:
+            pattern = "*.mcap.active" if at.what == "active" else "*.mcap"
+            seen.update(p.name for p in out.glob(pattern)) if out.exists() else None
+            found = len(seen)
+        if found >= at.nth:
+            time.sleep(at.delay)
+            if at.group:
+                os.killpg(proc.pid, at.sig)
+            else:
+                os.kill(proc.pid, at.sig)
+            return True
+        time.sleep(0.002)
+    return False
+
+
+def _run(out: Path, workers: int, at: Instant) -> tuple[int, str, bool]:
+    """Run fsds, send the signal at the instant: (exit status, output, whether it was sent)."""
+    lines: list[str] = []
+    with _start(out, workers) as proc:
+        def read() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                lines.append(line)
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        sent = _signal_at(proc, out, at, lines)
+        rc = proc.wait(timeout=120)
+        reader.join(timeout=10)
+    return rc, "".join(lines), sent
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("at", INSTANTS, ids=str)
+def test_a_signal_at_any_instant_leaves_only_whole_logs_and_says_what_was_written(tmp_path, at, workers):
+    out = tmp_path / "logs"
+    rc, text, sent = _run(out, workers, at)
+    assert sent, f"the run ended before the instant {at}:\n{text}"
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert rc == 128 + at.sig, f"exit {rc}:\n{text}"
+    assert not list(out.glob("*.active")), f"left open: {list(out.glob('*.active'))}\n{text}"
+
+    logs = sorted(out.glob("*.mcap")) if out.exists() else []
+    indices = [int(re.search(r"_e(\d+)\.mcap$", p.name).group(1)) for p in logs]
+    assert indices == list(range(len(logs))), f"not a prefix of the run's episodes: {indices}"
+    interrupted, frames = 0, 0
+    for p in logs:
+        log = read_log(p)
+        _, end = log.events[-1]
+        assert end["event"] == "fsds_end", (p, end)
+        n = len(log.topics["/joint_states"].time)
+        assert end["frames"] == n
+        frames += n
+        if end["stop"] == "interrupted":
+            interrupted += 1
+            assert 1 <= n < EPISODE_FRAMES, (p, n)
+        else:
+            assert end["stop"] is None and n == EPISODE_FRAMES, (p, end)
+    assert interrupted <= workers
+    said = re.search(r"fsds interrupted by (SIG\w+): wrote (\d+) of (\d+) logs, (\d+) frames", text)
+    assert said, text
+    assert said.group(1) == at.sig.name
+    assert (int(said.group(2)), int(said.group(4))) == (len(logs), frames), text
+    for p in logs:
+        assert f"wrote {p}" in text
+
+
+def _whole_records(path: Path) -> tuple[int, bool]:
+    """(complete chunks, whether the file ends exactly after a whole record)."""
+    chunks, end = 0, 0
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        try:
+            for record in StreamReader(f, skip_magic=False, emit_chunks=True).records:
+                chunks += isinstance(record, Chunk)
+                end = f.tell()
+        except Exception:
+            pass                     # the end of a file without a footer
+    return chunks, end == size
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_sigkill_loses_at_most_the_unfinished_chunk_of_each_open_log(tmp_path, workers):
+    out = tmp_path / "logs"
+    # into the third episode: past at least one full chunk of the open logs
+    _, text, sent = _run(out, workers, Instant("final", 2, 0.3, signal.SIGKILL))
+    assert sent, text
+    open_logs = sorted(out.glob("*.mcap.active"))
+    assert 1 <= len(open_logs) <= workers, open_logs
+    for p in open_logs:
+        chunks, whole = _whole_records(p)
+        # every full chunk reached the file with its message indexes: what is lost is only
+        # the chunk that was still in memory
+        assert whole, f"{p} ends inside a record"
+        r = recover(p, tmp_path / (p.name + ".recovered.mcap"))
+        frames = len(read_log(r.output).topics.get("/joint_states").time) if chunks else 0
+        assert frames >= 0 and (chunks == 0 or frames > 0)
