@@ -6,11 +6,13 @@ byte layout (same length, and the same bytes outside the stamp and the float arr
 reference message decoded once), the floats are read for the whole topic with numpy from
 those fixed offsets. Otherwise each message is deserialized with rosbags. Both paths give
 identical arrays (tested). A log of a log schema this version does not read is refused
-(format.check_version).
+(format.check_version). A file that is no MCAP at all is named for what it looks like
+(`describe_non_mcap`: empty, a text file, a ROS 1 bag, an SQLite database, other bytes).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import struct
 from dataclasses import dataclass, field
@@ -24,7 +26,7 @@ from mcap.reader import make_reader
 
 from ftcollect.errors import LogError, TruncatedLogError
 from ftcollect.logfile.format import FIELDS, METADATA_NAME, STAMP_FIELD, check_version
-from ftcollect.logfile.records import (MESSAGE_FIXED, MESSAGE_LENGTH_OFFSET, MESSAGE_RECORD_OVERHEAD,
+from ftcollect.logfile.records import (MAGIC, MESSAGE_FIXED, MESSAGE_LENGTH_OFFSET, MESSAGE_RECORD_OVERHEAD,
                                        read_chunk_records, read_message_index)
 from ftcollect.schemas import FixedLayout, typestore
 
@@ -43,6 +45,7 @@ class LogData:
     joint_names: tuple[str, ...]
     topics: dict[str, TopicData] = field(default_factory=dict)
     events: list[tuple[int, dict]] = field(default_factory=list)    # (log time ns, JSON)
+    other_metadata: dict[str, dict[str, str]] = field(default_factory=dict)   # records but the ftcollect one
 
     def event_times(self, name: str) -> list[int]:
         return [t for t, e in self.events if e.get("event") == name]
@@ -59,14 +62,56 @@ def _values(msg, name: str, n: int) -> list[float]:
     return arr.tolist()
 
 
-def read_log(path: str | Path, *, fast: bool = True) -> LogData:
-    """All topics of FIELDS in one ftcollect log (fast=False: rosbags message by message)."""
+def describe_non_mcap(head: bytes) -> str | None:
+    """What a file that starts with `head` (its first bytes, 64 are enough) looks like, as
+    the rest of a sentence ("is a text file ..."), or None when it starts as an MCAP."""
+    if head.startswith(MAGIC):
+        return None
+    if not head:
+        return "is empty (0 bytes), not an MCAP"
+    if MAGIC.startswith(head):
+        return f"holds only the first {len(head)} bytes of MCAP's magic: it was cut before anything was written"
+    if head.startswith(b"#ROSBAG V2.0"):
+        return "is a ROS 1 bag, not an MCAP: convert it with --mapping FILE"
+    if head.startswith(b"SQLite format 3\x00"):
+        return "is an SQLite database (a rosbag2 .db3?), not an MCAP: convert its bag directory with --mapping FILE"
+    text = _text(head)
+    if text is not None:
+        return f"is a text file (it starts {text[:24]!r}), not an MCAP"
+    return f"starts with bytes {head[:8].hex(' ')}, not an MCAP (an MCAP starts with {MAGIC.hex(' ')})"
+
+
+def _text(head: bytes) -> str | None:
+    """`head` as text when it is printable UTF-8 (a character cut at its end allowed)."""
+    for cut in range(4):
+        try:
+            text = head[:len(head) - cut].decode("utf-8")
+        except UnicodeDecodeError:
+            continue
+        return text if text and all(c.isprintable() or c in "\t\r\n" for c in text) else None
+    return None
+
+
+def read_log(path: str | Path, *, fast: bool = True, data: bytes | None = None) -> LogData:
+    """All topics of FIELDS in one ftcollect log (fast=False: rosbags message by message).
+    `data`: the log's bytes, when they are not on disk as `path` (a log salvaged in memory
+    from a file cut short; `path` then only names it)."""
     p = Path(path)
     store = typestore()
-    try:
-        f = open(p, "rb")
-    except OSError as exc:
-        raise LogError(f"cannot read {p}: {exc.strerror}") from exc
+    if data is not None:
+        f: Any = io.BytesIO(data)
+    else:
+        try:
+            f = open(p, "rb")
+        except IsADirectoryError as exc:
+            raise LogError(f"{p} is a directory, not a log") from exc
+        except OSError as exc:
+            raise LogError(f"cannot read {p}: {exc.strerror}") from exc
+    what = describe_non_mcap(f.read(64))
+    f.seek(0)
+    if what is not None:
+        f.close()
+        raise LogError(f"{p} {what}")
     with f:
         try:
             reader = make_reader(f)
@@ -86,7 +131,8 @@ def read_log(path: str | Path, *, fast: bool = True) -> LogData:
         wanted = {t: by_topic[t] for t in FIELDS if t in by_topic}
         if "/joint_states" not in wanted:
             raise LogError(f"{p} has no /joint_states; topics: {', '.join(sorted(by_topic))}")
-        log = LogData(path=p, metadata=metadata, joint_names=())
+        log = LogData(path=p, metadata=metadata, joint_names=(),
+                      other_metadata={k: v for k, v in meta.items() if k != METADATA_NAME})
         schema_names = {sid: s.name for sid, s in summary.schemas.items()}
         events_cid = by_topic["/events"][0] if "/events" in by_topic else None
         raw_events: list[tuple[int, Any]]
@@ -109,17 +155,17 @@ def read_log(path: str | Path, *, fast: bool = True) -> LogData:
             blobs: Any
             if fast:
                 times, blobs = payloads.get(cid, (np.zeros(0, np.int64), []))
-                data = _decode_fixed(store, msgtype, topic, times, blobs)
-                if data is None:
-                    data = _decode_each(store, msgtype, topic, times, blobs)
+                td = _decode_fixed(store, msgtype, topic, times, blobs)
+                if td is None:
+                    td = _decode_each(store, msgtype, topic, times, blobs)
             else:
                 f.seek(0)
                 msgs = [(m.log_time, m.data) for _, _, m in make_reader(f).iter_messages(topics=[topic])]
-                data = _decode_each(store, msgtype, topic, np.array([t for t, _ in msgs], np.int64),
-                                    [b for _, b in msgs])
-            log.topics[topic] = data
+                td = _decode_each(store, msgtype, topic, np.array([t for t, _ in msgs], np.int64),
+                                  [b for _, b in msgs])
+            log.topics[topic] = td
             if topic == "/joint_states":
-                if len(data.time) == 0:
+                if len(td.time) == 0:
                     raise LogError(f"{p} has no joint states (an empty log)")
                 first: Any = blobs[0] if fast else msgs[0][1]
                 js0: Any = store.deserialize_cdr(bytes(first), "sensor_msgs/msg/JointState")
