@@ -253,29 +253,35 @@ def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None
 
 
 @main.command("info")
-@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("files", nargs=-1, required=True, type=click.Path())
 def info(files: tuple[str, ...]) -> None:
-    """Summarise MCAP logs: topics, message counts, duration, ftcollect metadata."""
+    """Summarise MCAP logs: topics, message counts, duration, ftcollect metadata, and whether
+    a log was interrupted, salvaged or cut short. An unreadable file gets one line saying why;
+    the others are still summarised, and the exit status is 1."""
     from ftcollect.logfile import summarize
 
+    bad = 0
     for path in files:
-        click.echo(summarize(path))
+        try:
+            click.echo(summarize(path))
+        except FtcollectError as exc:
+            bad += 1
+            click.echo(f"{exc}", err=True)
+    if bad:
+        raise click.ClickException(f"{bad} of {len(files)} file(s) could not be read (said above)")
 
 
 @main.command("recover")
-@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.argument("file", type=click.Path())
 @click.option("--out", "output", type=click.Path(dir_okay=False), default=None,
-              help="Where to write the salvaged log (default: the name without .active).")
+              help="Where to write the salvaged log (default: the name without .active, and the .active is "
+                   "removed once it is there).")
 def recover_cmd(file: str, output: str | None) -> None:
-    """Salvage a truncated log (every complete chunk) into a valid MCAP."""
+    """Salvage a log cut short (every complete chunk) into a valid MCAP: NAME.mcap.active
+    becomes NAME.mcap. Running it again changes nothing."""
     from ftcollect.logfile import recover
 
-    r = recover(file, output)
-    if r.complete:
-        click.echo(f"{r.source} was complete: copied {r.messages} messages to {r.output}")
-    else:
-        click.echo(f"salvaged {r.messages} messages into {r.output}; lost the last {r.bytes_lost} bytes "
-                   f"of {r.source} (the chunk that was still being written)")
+    click.echo(recover(file, output).text())
 
 
 @main.command("convert")
