@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -145,20 +146,29 @@ def test_differentiator_online_equals_offline():
     np.testing.assert_allclose(v[300:, 0], 0.7 * np.cos(0.7 * t[300:]), atol=0.05)
 
 
-def test_a_log_cut_short_is_salvaged_with_a_warning_and_counted(tmp_path):
+def test_a_log_cut_short_is_salvaged_with_a_warning_and_counted_in_frames(tmp_path):
     collect_fsds(FsdsConfig(ik_class=1, frames=3000, episode_frames=3000, seed=9), tmp_path / "long", sim_backend)
     source = next((tmp_path / "long").glob("*.mcap"))
     data = source.read_bytes()
     cut = tmp_path / "in" / (source.name + ".active")
     cut.parent.mkdir()
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.warns(UserWarning, match="cut short"):
-        r = convert([cut.parent], "x", "1.0.0", tmp_path / "reg")
+    said: list[str] = []
+    r = convert([cut.parent], "x", "1.0.0", tmp_path / "reg", warn=said.append)
+    assert re.match(rf"{re.escape(str(cut))} was cut short: converted the [\d,]+ frames .* lost about [\d,]+ frames",
+                    said[0])
+    assert len(said) == 2 and "fsds_ik1 has 1 episode" in said[1]            # one log: one episode
+    assert sorted(p.name for p in cut.parent.iterdir()) == [cut.name]      # nothing written beside it
     manifest = json.loads((r.path / "manifest.json").read_text())
-    lost = [v for k, v in manifest["dropped"].items() if k.startswith("truncated log")]
-    assert lost and lost[0] > 0
+    salvaged = manifest["sources"][0]["salvaged"]
     frames = sum(n for s in manifest["frames"].values() for n in s.values())
-    assert 0 < frames < len(read_log(source).topics["/joint_states"].time)
+    logged = len(read_log(source).topics["/joint_states"].time)
+    assert salvaged["frames_kept"] == frames and 0 < frames < logged
+    assert salvaged["frames_planned"] == logged == 3000 and salvaged["frames_lost_at_most"] == logged - frames
+    # the cut chunk's header survived: its frames are estimated from its time span, and
+    # they are among the frames that were really lost
+    assert 0 < salvaged["frames_lost"] <= logged - frames
+    assert r.salvaged[cut.name]["frames_kept"] == frames
 
 
 def test_unsorted_duplicated_and_nan_samples_are_repaired_or_dropped_and_counted(tmp_path, logs):
@@ -176,24 +186,28 @@ def test_unsorted_duplicated_and_nan_samples_are_repaired_or_dropped_and_counted
             q = np.full(6, 0.001 * k) + np.array([0, 0, 1.5, 0, 1.5, 0])
             wrench = np.full(6, np.nan) if k == 200 else np.zeros(6)
             w.write_values(t, q, np.zeros(6), wrench, q, np.zeros(6), None)
-    r = convert([path], "messy", "1.0.0", tmp_path / "reg")
+    said: list[str] = []
+    r = convert([path], "messy", "1.0.0", tmp_path / "reg", warn=said.append)
     manifest = json.loads((r.path / "manifest.json").read_text())
     d = manifest["dropped"]
     assert d["joint_states: duplicated stamp"] == 1
     assert d["ft_sensor/wrench: non-finite sample"] == 1
-    assert d["repaired: joint_states: out-of-order stamps sorted"] == 1
+    assert manifest["repaired"]["joint_states: out-of-order stamps sorted"] == 1
     assert sum(n for s in manifest["frames"].values() for n in s.values()) == 299
+    # one episode: validation and test get none, and convert says how to get more
+    assert len(said) == 1 and "fsds_ik1 has 1 episode" in said[0] and "--episode 1s" in said[0]
+    assert manifest["warnings"] == said
 
 
 def test_bad_inputs_say_what_to_do(tmp_path, logs):
     tiny = tmp_path / "tiny.mcap.active"
     tiny.write_bytes(sorted(logs.glob("*.mcap"))[0].read_bytes()[:5000])    # before any chunk ended
-    with pytest.warns(UserWarning), pytest.raises(ReleaseError, match="before its first complete chunk"):
+    with pytest.raises(ReleaseError, match="cut before its first chunk was complete.*leave it out"):
         convert([tiny], "x", "1.0.0", tmp_path / "reg0")
     with pytest.raises(ReleaseError, match="semantic"):
         convert([logs], "x", "1.0", tmp_path / "reg")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ReleaseError, match="no .mcap logs"):
+    with pytest.raises(ReleaseError, match="no logs in"):
         convert([tmp_path / "empty"], "x", "1.0.0", tmp_path / "reg2")
 
 

@@ -314,12 +314,62 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
     from ftcollect.datasets.bags import TopicMapping
 
     mapping = TopicMapping.load(mapping_file) if mapping_file else None
-    r = convert(list(inputs), name, version, registry, options, mapping=mapping)
-    click.echo(f"wrote {r.path}: {r.episodes} episodes")
+    _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
+        list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn)))
+
+
+def _with_progress(label: str, unit: str, run: Any) -> tuple[Any, float]:
+    """run(progress, warn) under a progress bar (done/total, rate, ETA) that starts when
+    the library says the total; warnings print as lines on stderr as they come. Returns
+    what run returned and the seconds it took."""
+    import time
+
+    from ftcollect.progress import Progress
+
+    bar: list[Progress] = []
+
+    def progress(done: int, total: int) -> None:
+        if not bar:
+            bar.append(Progress(total, unit, label))
+        bar[0].set(done)
+
+    def warn(message: str) -> None:
+        click.echo(f"warning: {message}", err=True)
+
+    begin = time.perf_counter()
+    try:
+        result = run(progress, warn)
+    finally:
+        if bar:
+            bar[0].close()
+    return result, time.perf_counter() - begin
+
+
+def _n(count: int, noun: str) -> str:
+    return f"{count:,} {noun}{'s' if count != 1 else ''}"
+
+
+def _convert_summary(r: Any, wall_s: float) -> None:
+    """convert's one-screen summary: episodes and frames per config and split, and what
+    was salvaged, dropped and repaired, as sentences."""
+    from ftcollect.datasets.release import count_sentences
+
+    total = sum(n for splits in r.frames.values() for n in splits.values())
+    click.echo(f"wrote {r.path}: {_n(r.episodes, 'episode')}, {total:,} frames in {_n(len(r.frames), 'config')}, "
+               f"in {wall_s:.1f} s")
     for config, splits in sorted(r.frames.items()):
-        click.echo(f"  {config}: " + ", ".join(f"{s} {n} frames" for s, n in splits.items()))
-    lost = {k: v for k, v in r.dropped.items() if v}
-    click.echo(f"  dropped: {lost}" if lost else "  dropped: nothing")
+        eps = r.episodes_per_config.get(config, {})
+        click.echo(f"  {config}: " + ", ".join(f"{s} {_n(eps.get(s, 0), 'episode')} ({n:,} frames)"
+                                               for s, n in splits.items()))
+    for file, s in r.salvaged.items():
+        how = "salvaged by convert" if s.get("by") == "convert" else "recovered earlier by ftcollect recover"
+        click.echo(f"  {file}: {how}; {s.get('summary', '')}")
+    dropped = count_sentences(r.dropped)
+    repaired = count_sentences(r.repaired)
+    click.echo("  dropped: " + ("; ".join(dropped) + "." if dropped else "nothing."))
+    click.echo("  repaired: " + ("; ".join(repaired) + "." if repaired else "nothing."))
+    if r.warnings:
+        click.echo(f"  {_n(len(r.warnings), 'warning')} (said above, and in manifest.json)")
 
 
 @main.command("publish")

@@ -12,7 +12,17 @@ Layout (docs/architecture.md, "One frame, from the robot to a model"):
 Everything is written into a hidden temporary directory beside the version and renamed
 into place at the end, so an interrupted convert leaves no half release; an existing
 version is never overwritten. Splits take whole episodes, assigned from a hash of the
-episode id, so re-running gives the same splits and byte-identical Parquet.
+episode id, so re-running gives the same splits and byte-identical Parquet; a config of
+fewer than three episodes leaves a split empty, and convert warns.
+
+A log cut short (NAME.mcap.active, or a .mcap without its footer) is salvaged in memory
+(logfile/recovery.py: its complete chunks), nothing is written beside it, and convert
+warns once per file with the frames kept and lost; the manifest's source of that episode
+records them under "salvaged". A complete log still named .active (its recording was
+killed between closing and renaming it) is taken whole, with the same warning. Inputs
+are refused before anything is read when two give one episode id (the file name, without
+.mcap / .mcap.active), and after reading when two are the same bytes or one is the
+recovered log of another: the message names both files.
 """
 
 from __future__ import annotations
@@ -24,6 +34,7 @@ import re
 import shutil
 import warnings
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -33,8 +44,9 @@ import pyarrow as pa
 from ftcollect import __version__
 from ftcollect.datasets.bags import TopicMapping, clean_stream, read_bag
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
-from ftcollect.errors import LogError, ReleaseError, TruncatedLogError
-from ftcollect.logfile import LogData, is_ftcollect_log, read_log
+from ftcollect.errors import RecoveryError, ReleaseError, TruncatedLogError
+from ftcollect.logfile import ACTIVE_SUFFIX, LogData, is_ftcollect_log, read_log
+from ftcollect.logfile.recovery import RECOVERY_METADATA, recovered_from, salvage_bytes, scan
 from ftcollect.planners.ik import ArmIK
 from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
@@ -44,9 +56,11 @@ from ftcollect.datasets.parquet import episode_table, moments, split_stats, writ
 from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, Q, QD
 
 SPLITS = ("train", "validation", "test")
+MIN_EPISODES = 3             # per config: one for each split
 _SEMVER = re.compile(r"^\d+\.\d+\.\d+$")
 
-
+Warn = Callable[[str], None]
+ProgressCallback = Callable[[int, int], None]      # (inputs done, inputs in all)
 
 @dataclass(frozen=True)
 class ConvertOptions:
@@ -64,6 +78,8 @@ class Episode:
     moments: tuple              # per float column: count, mean, M2, min, max (parquet.moments)
     source: dict
     dropped: dict[str, int]
+    repaired: dict[str, int] = field(default_factory=dict)
+    period: float = 0.01        # s between frames
 
 
 @dataclass(frozen=True)
@@ -71,7 +87,11 @@ class ReleaseSummary:
     path: Path
     frames: dict[str, dict[str, int]]      # config -> split -> frames
     episodes: int
-    dropped: dict[str, int]
+    dropped: dict[str, int]                # reason -> count, over all episodes
+    repaired: dict[str, int] = field(default_factory=dict)
+    episodes_per_config: dict[str, dict[str, int]] = field(default_factory=dict)   # config -> split -> episodes
+    salvaged: dict[str, dict] = field(default_factory=dict)   # file -> what was kept and lost (recovery.py)
+    warnings: tuple[str, ...] = ()         # as they were given to `warn`
 
 
 def sha256_of(path: Path) -> str:
@@ -99,39 +119,64 @@ def _model_for(log: LogData, cache: dict) -> tuple[ArmIK, ToolInfo]:
     return ik, tool
 
 
-def _salvage(path: Path, dropped: dict[str, int]) -> Path:
-    """A cut-short log (crash): its complete chunks, recovered into a temporary file."""
-    import tempfile
-
-    from ftcollect.logfile import recover
-
-    fd, tmp = tempfile.mkstemp(suffix=".mcap", prefix="ftcollect_salvage_")
-    os.close(fd)
-    os.unlink(tmp)
-    report = recover(path, tmp)
-    dropped[f"truncated log {path.name}: bytes lost"] += report.bytes_lost
-    warnings.warn(f"{path} was cut short: converted the {report.messages} messages of its complete "
-                  f"chunks, lost the last {report.bytes_lost} bytes (counted in the manifest)", stacklevel=3)
-    return Path(tmp)
+def _warn_default(message: str) -> None:
+    warnings.warn(message, UserWarning, stacklevel=3)
 
 
-def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episode:
+def episode_id(path: Path) -> str:
+    """An episode's id: its log's file name without .mcap.active / .mcap."""
+    return path.name.removesuffix(ACTIVE_SUFFIX).removesuffix(".mcap")
+
+
+def _read(path: Path, warn: Warn) -> tuple[LogData, dict | None]:
+    """A log, salvaged in memory when it was cut short, and what salvage kept and lost (or
+    what `ftcollect recover` recorded, for a recovered log)."""
+    if not path.name.endswith(ACTIVE_SUFFIX):
+        try:
+            log = read_log(path)
+        except TruncatedLogError:
+            return _salvaged(path, warn)
+        record = log.other_metadata.get(RECOVERY_METADATA)
+        return log, None if record is None else {"by": "ftcollect recover", **_parsed(record)}
+    return _salvaged(path, warn)
+
+
+def _parsed(record: dict[str, str]) -> dict:
+    out: dict = {}
+    for k, v in record.items():
+        try:
+            out[k] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k] = v
+    return out
+
+
+def _salvaged(path: Path, warn: Warn) -> tuple[LogData, dict]:
+    """A log cut short: its complete chunks, salvaged in memory, and one warning."""
+    try:
+        s = scan(path)
+        if s.complete and not s.bad_chunks:        # whole, never renamed: read as it is
+            log = read_log(path)
+            warn(f"{path} is complete (it has its footer) but still named .active: its recording was killed "
+                 f"between closing and renaming it; converted all its {s.frames:,} frames "
+                 f"(`ftcollect recover {path}` renames it)")
+            return log, {"by": "convert", **s.as_dict()}
+        data, s = salvage_bytes(path)
+    except RecoveryError as exc:
+        raise ReleaseError(f"{exc}, or leave it out of the inputs") from exc
+    warn(f"{path} was cut short: converted the {s.kept_text()} of its complete chunks; {s.lost_text()}; "
+         "recorded in the manifest")
+    return read_log(path, data=data), {"by": "convert", **s.as_dict()}
+
+
+def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: Warn | None = None) -> Episode:
     """One log -> one episode table (derived signals, compensated F/T). A log cut short is
-    salvaged first; unsorted, duplicated or non-finite samples are repaired or dropped and
-    counted; streams whose stamps then differ are interpolated onto the joint states'."""
+    salvaged in memory first (with a warning); unsorted, duplicated or non-finite samples
+    are repaired or dropped and counted; streams whose stamps then differ are interpolated
+    onto the joint states'."""
     dropped: dict[str, int] = defaultdict(int)
     repaired: dict[str, int] = defaultdict(int)
-    try:
-        log = read_log(path)
-    except TruncatedLogError:
-        salvaged = _salvage(path, dropped)
-        try:
-            log = read_log(salvaged)
-        except LogError as exc:
-            raise ReleaseError(f"{path} was cut short before its first complete chunk: nothing in it "
-                               "to convert; leave it out") from exc
-        finally:
-            salvaged.unlink(missing_ok=True)
+    log, salvaged = _read(path, warn or _warn_default)
     meta = log.metadata
     if "/ft_sensor/wrench" not in log.topics:
         raise ReleaseError(f"{path} has no /ft_sensor/wrench: nothing to label frames with")
@@ -164,16 +209,17 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict) -> Episod
                 wrench = wrench - bias
         if bias is None:
             dropped["episodes without a still segment: not tared"] += 1
-    episode_id = path.name.removesuffix(".active").removesuffix(".mcap")
-    dropped.update({f"repaired: {k}": v for k, v in repaired.items()})
+    eid = episode_id(path)
     recipe = str(meta.get("recipe", "unknown"))
     ik_class = int(meta.get("ik_class", 0))
-    table, floats = episode_table(episode_id, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
+    table, floats = episode_table(eid, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
                                    q, qd, qdd, current, wrench, true_w)
-    source = {"file": path.name, "frames": len(t), "episode": episode_id,
+    source = {"file": path.name, "frames": len(t), "episode": eid,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash"),
               "ft_bias": None if bias is None else [float(b) for b in bias]}
-    return Episode(episode_id, recipe, ik_class, table, moments(floats), source, dict(dropped))
+    if salvaged is not None:
+        source["salvaged"] = salvaged
+    return Episode(eid, recipe, ik_class, table, moments(floats), source, dict(dropped), dict(repaired), period)
 
 
 def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions) -> list[Episode]:
@@ -189,7 +235,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
     digest = sha256_of(path) if path.is_file() else None
     out = []
     for k, seg in enumerate(bag.segments):
-        episode_id = f"{stem}_seg{k:03d}"
+        eid = f"{stem}_seg{k:03d}"
         qd, qdd = Differentiator(1.0 / mapping.rate, 6, options.derivative).batch(seg.position)
         wrench = seg.wrench
         if mapping.tool_mass > 0 and mapping.robot == "vs060" and ik is not None:
@@ -199,16 +245,16 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
             labels = [classify(q, classes, ik) for q in seg.position[:: max(1, len(seg.position) // 20)]]
             found = [c for c in labels if c is not None]
             ik_class = max(set(found), key=found.count) if found else 0
-        table, floats = episode_table(episode_id, mapping.recipe, ik_class, seg.time - seg.time[0],
+        table, floats = episode_table(eid, mapping.recipe, ik_class, seg.time - seg.time[0],
                                        seg.position, qd, qdd, seg.current, wrench, None)
-        source = {"file": path.name, "frames": len(seg.time), "episode": episode_id,
+        source = {"file": path.name, "frames": len(seg.time), "episode": eid,
                   "segment": [float(seg.time[0]), float(seg.time[-1])]}
         if digest:
             source["sha256"] = digest
         dropped = dict(bag.dropped) if k == 0 else {}
-        if k == 0:
-            dropped.update({f"repaired: {r}": n for r, n in bag.repaired.items()})
-        out.append(Episode(episode_id, mapping.recipe, ik_class, table, moments(floats), source, dropped))
+        repaired = dict(bag.repaired) if k == 0 else {}
+        out.append(Episode(eid, mapping.recipe, ik_class, table, moments(floats), source, dropped, repaired,
+                           1.0 / mapping.rate))
     return out
 
 
@@ -291,21 +337,16 @@ def _size_category(n: int) -> str:
     return "10M<n<100M"
 
 
-def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
-            options: ConvertOptions = ConvertOptions(), *, mapping: TopicMapping | None = None) -> ReleaseSummary:
-    """Convert ftcollect logs (files or directories of *.mcap) and, with a topic mapping,
-    other robots' bags (rosbag2 directories, .mcap, ROS 1 .bag) into a release."""
-    if not _SEMVER.match(version):
-        raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
-    if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
-        raise ReleaseError(f"release name {name!r}: use letters, digits, '_', '-', '.'")
+def _inputs(inputs: list[str | Path]) -> tuple[list[Path], list[Path]]:
+    """(ftcollect logs, other bags) of the inputs: files, and directories of them."""
     files: list[Path] = []
     bags: list[Path] = []
     for item in map(Path, inputs):
         if item.is_dir() and (item / "metadata.yaml").is_file():
             bags.append(item)                                  # a rosbag2 directory
         elif item.is_dir():
-            found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.mcap.active")) + sorted(item.glob("*.bag"))
+            found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.mcap" + ACTIVE_SUFFIX)) \
+                + sorted(item.glob("*.bag"))
             files += [f for f in found if is_ftcollect_log(f)]
             bags += [f for f in found if not is_ftcollect_log(f)]
         elif item.is_file():
@@ -313,29 +354,145 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         else:
             raise ReleaseError(f"input {item} does not exist")
     if not files and not bags:
-        raise ReleaseError("no .mcap logs in the inputs")
+        raise ReleaseError(f"no logs in {', '.join(map(str, inputs))}: convert takes NAME.mcap and NAME.mcap.active "
+                           "files, or directories holding them (other robots' bags with --mapping FILE)")
+    return files, bags
+
+
+def _clash(eid: str, paths: list[Path]) -> str:
+    """Why two inputs give one episode id, and what to do."""
+    a, b = sorted(paths, key=lambda p: p.name.endswith(ACTIVE_SUFFIX))[:2]
+    if b.name.endswith(ACTIVE_SUFFIX) and not a.name.endswith(ACTIVE_SUFFIX) and a.parent == b.parent:
+        record = recovered_from(a)
+        if record is not None and record.get("source_sha256") == sha256_of(b):
+            return (f"{a} and {b} are one episode ({eid}): {a.name} is the recovered log of {b.name}; remove "
+                    f"{b.name} (`ftcollect recover {b}` does it) and convert again")
+        return (f"{a} and {b} are one episode ({eid}): a log and a recording of the same name cut short; look at "
+                f"both with `ftcollect info`, then remove or rename one and convert again")
+    return (f"{a} and {b} give the same episode id {eid} (the file name): rename one or leave one out")
+
+
+def _check_duplicates(episodes: list[Episode], paths: dict[str, Path]) -> None:
+    """No log twice: not the same bytes under two names, nor a log and its recovered copy."""
+    by_digest: dict[str, str] = {}
+    for e in episodes:
+        digest = e.source.get("sha256")
+        if digest is None or "segment" in e.source:
+            continue
+        if digest in by_digest:
+            raise ReleaseError(f"{paths[by_digest[digest]]} and {paths[e.id]} are the same log (the same sha256): "
+                               "leave one out")
+        by_digest[digest] = e.id
+    for e in episodes:
+        salvaged = e.source.get("salvaged") or {}
+        origin = by_digest.get(str(salvaged.get("source_sha256")))
+        if salvaged.get("by") == "ftcollect recover" and origin is not None:
+            raise ReleaseError(f"{paths[e.id]} is the recovered log of {paths[origin]}, which is an input too: "
+                               f"leave one out (remove {paths[origin].name} once the recovered log is checked)")
+
+
+def _few_episodes(config: str, eps: list[Episode], split_of: dict[str, str],
+                  fractions: tuple[float, float, float]) -> str | None:
+    """The warning for a config whose episodes cannot fill every split, with how to get more."""
+    if len(eps) >= MIN_EPISODES:
+        return None
+    empty = [s for s, f in zip(SPLITS, fractions) if f > 0 and s not in split_of.values()]
+    if not empty:
+        return None
+    seconds = sum(len(e.table) * e.period for e in eps)
+    if all("segment" in e.source for e in eps):
+        how = "a bag gives one episode per gap-free segment: convert more bags of it"
+    else:
+        how = (f"record it as at least {MIN_EPISODES} episodes: a shorter --episode, e.g. --episode "
+               f"{max(1, int(seconds // MIN_EPISODES))}s for its {seconds:.0f} s")
+    n = len(eps)
+    return (f"{config} has {n} episode{'s' if n != 1 else ''} and splits take whole episodes, so "
+            f"{' and '.join(empty)} get{'s' if len(empty) == 1 else ''} none of it; {how}")
+
+
+def count_sentences(counts: dict[str, int]) -> list[str]:
+    """Drop and repair counts (the manifest's keys, "stream: reason") as phrases."""
+    out = []
+    for key, n in sorted(counts.items()):
+        if not n:
+            continue
+        stream, _, reason = key.partition(": ")
+        plural = "s" if n != 1 else ""
+        if reason == "duplicated stamp":
+            out.append(f"{n:,} {stream} sample{plural} with a duplicated stamp dropped")
+        elif reason == "non-finite sample":
+            out.append(f"{n:,} non-finite {stream} sample{plural} dropped")
+        elif reason == "out-of-order stamps sorted":
+            out.append(f"{n:,} out-of-order {stream} stamp{plural} sorted")
+        elif reason == "interpolated onto the joint-state stamps":
+            out.append(f"{n:,} {stream} sample{plural} interpolated onto the joint-state stamps")
+        elif key == "episodes without a still segment: not tared":
+            out.append(f"{n:,} episode{plural} without a still segment, not tared")
+        elif key == "segment shorter than two output samples":
+            out.append(f"{n:,} bag segment{plural} shorter than two output samples dropped")
+        else:
+            out.append(f"{key}: {n:,}")
+    return out
+
+
+def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
+            options: ConvertOptions = ConvertOptions(), *, mapping: TopicMapping | None = None,
+            progress: ProgressCallback | None = None, warn: Warn | None = None) -> ReleaseSummary:
+    """Convert ftcollect logs (files or directories of *.mcap and *.mcap.active) and, with a
+    topic mapping, other robots' bags (rosbag2 directories, .mcap, ROS 1 .bag) into a release.
+
+    progress(done, total) is called as the inputs are read (total: their number); warn(text)
+    once per log salvaged and per config of fewer than three episodes (default: a
+    UserWarning). The warnings are in the summary and the manifest too."""
+    if not _SEMVER.match(version):
+        raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
+    if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
+        raise ReleaseError(f"release name {name!r}: use letters, digits, '_', '-', '.'")
+    files, bags = _inputs(inputs)
     if bags and mapping is None:
         raise ReleaseError(f"{bags[0]} is not an ftcollect log: pass --mapping FILE (topics, joint names, "
                            "units) to convert other robots' bags")
+    by_id: dict[str, list[Path]] = defaultdict(list)
+    for f in files:
+        by_id[episode_id(f)].append(f)
+    for eid, paths in sorted(by_id.items()):
+        if len(paths) > 1:
+            raise ReleaseError(_clash(eid, paths))
     final = Path(registry) / name / version
     if final.exists():
         raise ReleaseError(f"{final} exists; a published version never changes: bump --version")
+    said: list[str] = []
+
+    def note(message: str) -> None:
+        said.append(message)
+        (warn or _warn_default)(message)
+
+    total = len(files) + len(bags)
+    step = progress or (lambda done, total: None)
+    step(0, total)
     cache: dict = {}
     # the sources' checksums in a thread while the episodes are read (hashlib releases the
     # GIL on large buffers, so this runs on the other core)
     from concurrent.futures import ThreadPoolExecutor
 
+    episodes: list[Episode] = []
     with ThreadPoolExecutor(max_workers=1) as hasher:
         digests = hasher.map(sha256_of, files)
-        episodes = [episode_from_log(f, options, cache) for f in files]
+        for done, f in enumerate(files, 1):
+            episodes.append(episode_from_log(f, options, cache, note))
+            step(done, total)
         for e, digest in zip(episodes, digests):
             e.source["sha256"] = digest
-    for bag in bags:
+    _check_duplicates(episodes, {episode_id(f): f for f in files})
+    for done, bag in enumerate(bags, len(files) + 1):
         assert mapping is not None
         episodes += episodes_from_bag(bag, mapping, options)
+        step(done, total)
     ids = [e.id for e in episodes]
     if len(set(ids)) != len(ids):
-        raise ReleaseError("two inputs have the same episode id (file name); rename one")
+        twice = sorted({i for i in ids if ids.count(i) > 1})
+        raise ReleaseError(f"two inputs give the episode id {twice[0]} (a log and a bag segment, or two bags of "
+                           "one name): rename one or leave one out")
     by_config: dict[str, list[Episode]] = defaultdict(list)
     for e in episodes:
         by_config[f"{e.recipe}_ik{e.ik_class}"].append(e)
@@ -343,39 +500,48 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     if tmp.exists():
         shutil.rmtree(tmp)
     frames: dict[str, dict[str, int]] = {}
+    counts: dict[str, dict[str, int]] = {}
     stats: dict = {}
     dropped: dict[str, int] = defaultdict(int)
+    repaired: dict[str, int] = defaultdict(int)
     for e in episodes:
-        for k, v in e.dropped.items():
-            dropped[k] += v
+        for reason, n in e.dropped.items():
+            dropped[reason] += n
+        for reason, n in e.repaired.items():
+            repaired[reason] += n
     members: dict[str, dict[str, list[str]]] = {}
-    from concurrent.futures import ThreadPoolExecutor
-
+    split_of = {config: assign_splits([e.id for e in eps], options.split) for config, eps in by_config.items()}
+    for config, eps in sorted(by_config.items()):
+        few = _few_episodes(config, eps, split_of[config], options.split)
+        if few:
+            note(few)
     try:
         # the plots render in a thread while the Parquet files are written (Arrow releases
         # the GIL); the figures use matplotlib's object API, no shared pyplot state
         plotter = ThreadPoolExecutor(max_workers=1)
         plotting = plotter.submit(_plots, tmp, by_config)
         for config, eps in sorted(by_config.items()):
-            split_of = assign_splits([e.id for e in eps], options.split)
-            members[config] = {s: sorted(e for e, sp in split_of.items() if sp == s) for s in SPLITS}
-            frames[config], stats[config] = {}, {}
+            members[config] = {s: sorted(e for e, sp in split_of[config].items() if sp == s) for s in SPLITS}
+            frames[config], stats[config], counts[config] = {}, {}, {}
             for split in SPLITS:
-                chosen = sorted((e for e in eps if split_of[e.id] == split), key=lambda e: e.id)
+                chosen = sorted((e for e in eps if split_of[config][e.id] == split), key=lambda e: e.id)
                 if not chosen:
                     continue
                 frames[config][split] = write_split([e.table for e in chosen], tmp / "data" / config, split)
                 stats[config][split] = split_stats([e.moments for e in chosen])
+                counts[config][split] = len(chosen)
         manifest = {
             "format_version": FRAME_FORMAT_VERSION, "name": name, "version": version,
             "ftcollect_version": __version__,
             "sources": [e.source for e in sorted(episodes, key=lambda e: e.id)],
             "splits": members,
-            "frames": frames, "dropped": dict(sorted(dropped.items())), "repaired": {},
+            "frames": frames, "dropped": dict(sorted(dropped.items())), "repaired": dict(sorted(repaired.items())),
+            "warnings": said,
             "converter": {"split": list(options.split), "derivative": options.derivative.as_dict(),
                           "gravity_compensation": "tool metadata of each log; for bags the mapping's tool",
                           "bias_removal": "mean of the still segment (events still_start/still_end)"
                           if options.tare else None,
+                          "salvage": "logs cut short: the frames of their complete chunks (see sources[].salvaged)",
                           "resampling": None if mapping is None else
                           {"rate": mapping.rate, "max_gap": mapping.max_gap, "stamps": mapping.stamps,
                            "method": "linear interpolation"},
@@ -392,4 +558,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return ReleaseSummary(path=final, frames=frames, episodes=len(episodes), dropped=dict(dropped))
+    salvaged = {e.source["file"]: e.source["salvaged"] for e in sorted(episodes, key=lambda e: e.id)
+                if "salvaged" in e.source}
+    return ReleaseSummary(path=final, frames=frames, episodes=len(episodes), dropped=dict(dropped),
+                          repaired=dict(repaired), episodes_per_config=counts, salvaged=salvaged,
+                          warnings=tuple(said))
