@@ -26,7 +26,6 @@ import io
 import json
 import os
 import struct
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -413,7 +412,6 @@ def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) ->
             return RecoveryReport(src, default, "already", None)
         raise RecoveryError(f"{src} does not exist")
     raw = _read(src)
-    digest = sha256_bytes(raw)
     s = scan(src, data=raw)
     if out is None:                       # a .mcap (or other name), no --out
         if s.complete:
@@ -423,14 +421,22 @@ def recover(path: str | os.PathLike, output: str | os.PathLike | None = None) ->
     if out.resolve() == src.resolve():
         raise RecoveryError(f"--out {out} is the file being recovered; choose another path")
     finish = output is None               # the default NAME.mcap: the .active goes once it is there
+    try:
+        return _put(src, out, raw, s, finish)
+    except OSError as exc:
+        raise RecoveryError(f"cannot write {out} or remove {src}: {exc.strerror}; {src} is as it was unless "
+                            f"{out} now holds its recovered log (run recover again to finish)") from exc
+
+
+def _put(src: Path, out: Path, raw: bytes, s: Salvage, finish: bool) -> RecoveryReport:
+    """The recovered log of `src` (bytes `raw`, scanned as `s`) to `out`; with `finish`, the
+    source removed once it is there."""
     if out.exists():
-        if _holds(out, digest, raw):
-            removed = False
+        if _holds(out, sha256_bytes(raw), raw):
             if finish:
                 src.unlink()
                 _sync_dir(src.parent)
-                removed = True
-            return RecoveryReport(src, out, "already", s, removed_source=removed)
+            return RecoveryReport(src, out, "already", s, removed_source=finish)
         raise RecoveryError(f"{out} exists and is not the recovered log of {src}; recover never overwrites: "
                             f"pass --out ANOTHER.mcap, or move {out} away")
     if s.complete and not s.bad_chunks:
@@ -464,18 +470,21 @@ def _write_new(out: Path, data: bytes) -> None:
     """`data` into the new file `out`: a temporary file beside it, synced, renamed."""
     if not out.parent.is_dir():
         raise RecoveryError(f"cannot write {out}: {out.parent} is not a directory")
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.part")
     try:
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".part")
-    except OSError as exc:
-        raise RecoveryError(f"cannot write beside {out}: {exc.strerror}; pass a writable --out") from exc
+        # O_EXCL: never someone else's file; mode 0o666 less the umask, as a log gets
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except FileExistsError:
+        tmp.unlink()                      # our own, from a recover of this process id that died
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
-        _rename_new(Path(tmp), out)
+        _rename_new(tmp, out)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
 
 
@@ -488,8 +497,11 @@ def _rename_new(src: Path, out: Path) -> None:
 
 
 def _fsync_file(path: Path) -> None:
-    with open(path, "rb+") as f:
-        os.fsync(f.fileno())
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def _sync_dir(directory: Path) -> None:
