@@ -299,29 +299,35 @@ def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None
 
 
 @main.command("info")
-@click.argument("files", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("files", nargs=-1, required=True, type=click.Path())
 def info(files: tuple[str, ...]) -> None:
-    """Summarise MCAP logs: topics, message counts, duration, ftcollect metadata."""
+    """Summarise MCAP logs: topics, message counts, duration, ftcollect metadata, and whether
+    a log was interrupted, salvaged or cut short. An unreadable file gets one line saying why;
+    the others are still summarised, and the exit status is 1."""
     from ftcollect.logfile import summarize
 
+    bad = 0
     for path in files:
-        click.echo(summarize(path))
+        try:
+            click.echo(summarize(path))
+        except FtcollectError as exc:
+            bad += 1
+            click.echo(f"{exc}", err=True)
+    if bad:
+        raise click.ClickException(f"{bad} of {len(files)} file(s) could not be read (said above)")
 
 
 @main.command("recover")
-@click.argument("file", type=click.Path(exists=True, dir_okay=False))
+@click.argument("file", type=click.Path())
 @click.option("--out", "output", type=click.Path(dir_okay=False), default=None,
-              help="Where to write the salvaged log (default: the name without .active).")
+              help="Where to write the salvaged log (default: the name without .active, and the .active is "
+                   "removed once it is there).")
 def recover_cmd(file: str, output: str | None) -> None:
-    """Salvage a truncated log (every complete chunk) into a valid MCAP."""
+    """Salvage a log cut short (every complete chunk) into a valid MCAP: NAME.mcap.active
+    becomes NAME.mcap. Running it again changes nothing."""
     from ftcollect.logfile import recover
 
-    r = recover(file, output)
-    if r.complete:
-        click.echo(f"{r.source} was complete: copied {r.messages} messages to {r.output}")
-    else:
-        click.echo(f"salvaged {r.messages} messages into {r.output}; lost the last {r.bytes_lost} bytes "
-                   f"of {r.source} (the chunk that was still being written)")
+    click.echo(recover(file, output).text())
 
 
 @main.command("convert")
@@ -354,12 +360,62 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
     from ftcollect.datasets.bags import TopicMapping
 
     mapping = TopicMapping.load(mapping_file) if mapping_file else None
-    r = convert(list(inputs), name, version, registry, options, mapping=mapping)
-    click.echo(f"wrote {r.path}: {r.episodes} episodes")
+    _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
+        list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn)))
+
+
+def _with_progress(label: str, unit: str, run: Any) -> tuple[Any, float]:
+    """run(progress, warn) under a progress bar (done/total, rate, ETA) that starts when
+    the library says the total; warnings print as lines on stderr as they come. Returns
+    what run returned and the seconds it took."""
+    import time
+
+    from ftcollect.progress import Progress
+
+    bar: list[Progress] = []
+
+    def progress(done: int, total: int) -> None:
+        if not bar:
+            bar.append(Progress(total, unit, label))
+        bar[0].set(done)
+
+    def warn(message: str) -> None:
+        click.echo(f"warning: {message}", err=True)
+
+    begin = time.perf_counter()
+    try:
+        result = run(progress, warn)
+    finally:
+        if bar:
+            bar[0].close()
+    return result, time.perf_counter() - begin
+
+
+def _n(count: int, noun: str) -> str:
+    return f"{count:,} {noun}{'s' if count != 1 else ''}"
+
+
+def _convert_summary(r: Any, wall_s: float) -> None:
+    """convert's one-screen summary: episodes and frames per config and split, and what
+    was salvaged, dropped and repaired, as sentences."""
+    from ftcollect.datasets.release import count_sentences
+
+    total = sum(n for splits in r.frames.values() for n in splits.values())
+    click.echo(f"wrote {r.path}: {_n(r.episodes, 'episode')}, {total:,} frames in {_n(len(r.frames), 'config')}, "
+               f"in {wall_s:.1f} s")
     for config, splits in sorted(r.frames.items()):
-        click.echo(f"  {config}: " + ", ".join(f"{s} {n} frames" for s, n in splits.items()))
-    lost = {k: v for k, v in r.dropped.items() if v}
-    click.echo(f"  dropped: {lost}" if lost else "  dropped: nothing")
+        eps = r.episodes_per_config.get(config, {})
+        click.echo(f"  {config}: " + ", ".join(f"{s} {_n(eps.get(s, 0), 'episode')} ({n:,} frames)"
+                                               for s, n in splits.items()))
+    for file, s in r.salvaged.items():
+        how = "salvaged by convert" if s.get("by") == "convert" else "recovered earlier by ftcollect recover"
+        click.echo(f"  {file}: {how}; {s.get('summary', '')}")
+    dropped = count_sentences(r.dropped)
+    repaired = count_sentences(r.repaired)
+    click.echo("  dropped: " + ("; ".join(dropped) + "." if dropped else "nothing."))
+    click.echo("  repaired: " + ("; ".join(repaired) + "." if repaired else "nothing."))
+    if r.warnings:
+        click.echo(f"  {_n(len(r.warnings), 'warning')} (said above, and in manifest.json)")
 
 
 @main.command("publish")
