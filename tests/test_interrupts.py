@@ -20,6 +20,7 @@ import pytest
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader
 
+from ftcollect.errors import FtcollectError
 from ftcollect.logfile import read_log, recover
 
 EXE = str(Path(sys.executable).parent / "ftcollect")
@@ -161,6 +162,9 @@ def test_sigkill_loses_at_most_the_unfinished_chunk_of_each_open_log(tmp_path, w
         # every full chunk reached the file with its message indexes: what is lost is only
         # the chunk that was still in memory
         assert whole, f"{p} ends inside a record"
+        if chunks == 0:      # killed before its first chunk was full: nothing to salvage, and said so
+            with pytest.raises(FtcollectError, match="no frame"):
+                recover(p, tmp_path / (p.name + ".recovered.mcap"))
+            continue
         r = recover(p, tmp_path / (p.name + ".recovered.mcap"))
-        frames = len(read_log(r.output).topics.get("/joint_states").time) if chunks else 0
-        assert frames >= 0 and (chunks == 0 or frames > 0)
+        assert len(read_log(r.output).topics["/joint_states"].time) > 0

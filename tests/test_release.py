@@ -202,8 +202,10 @@ def test_unsorted_duplicated_and_nan_samples_are_repaired_or_dropped_and_counted
 def test_bad_inputs_say_what_to_do(tmp_path, logs):
     tiny = tmp_path / "tiny.mcap.active"
     tiny.write_bytes(sorted(logs.glob("*.mcap"))[0].read_bytes()[:5000])    # before any chunk ended
-    with pytest.raises(ReleaseError, match="cut before its first chunk was complete.*leave it out"):
-        convert([tiny], "x", "1.0.0", tmp_path / "reg0")
+    said: list[str] = []
+    with pytest.raises(ReleaseError, match="no episode to convert.*cut before its first chunk was complete"):
+        convert([tiny], "x", "1.0.0", tmp_path / "reg0", warn=said.append)
+    assert len(said) == 1 and "it holds no frame, so it is left out" in said[0]
     with pytest.raises(ReleaseError, match="semantic"):
         convert([logs], "x", "1.0", tmp_path / "reg")
     (tmp_path / "empty").mkdir()

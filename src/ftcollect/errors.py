@@ -76,6 +76,10 @@ class RecoveryError(LogError):
     """A log cut short cannot be recovered."""
 
 
+class EmptyLogError(RecoveryError):
+    """A log cut short before its first chunk was complete: it holds no frame to salvage."""
+
+
 # -- datasets --------------------------------------------------------------------------------
 class MappingError(FtcollectError):
     """A topic mapping does not fit the bag."""

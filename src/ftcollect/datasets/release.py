@@ -44,7 +44,7 @@ import pyarrow as pa
 from ftcollect import __version__
 from ftcollect.datasets.bags import TopicMapping, clean_stream, read_bag
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
-from ftcollect.errors import RecoveryError, ReleaseError, TruncatedLogError
+from ftcollect.errors import EmptyLogError, RecoveryError, ReleaseError, TruncatedLogError
 from ftcollect.logfile import ACTIVE_SUFFIX, LogData, is_ftcollect_log, read_log
 from ftcollect.logfile.recovery import RECOVERY_METADATA, recovered_from, salvage_bytes, scan
 from ftcollect.planners.ik import ArmIK
@@ -162,6 +162,8 @@ def _salvaged(path: Path, warn: Warn) -> tuple[LogData, dict]:
                  f"(`ftcollect recover {path}` renames it)")
             return log, {"by": "convert", **s.as_dict()}
         data, s = salvage_bytes(path)
+    except EmptyLogError:
+        raise                                     # convert leaves it out, with a warning
     except RecoveryError as exc:
         raise ReleaseError(f"{exc}, or leave it out of the inputs") from exc
     warn(f"{path} was cut short: converted the {s.kept_text()} of its complete chunks; {s.lost_text()}; "
@@ -478,16 +480,23 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     episodes: list[Episode] = []
     with ThreadPoolExecutor(max_workers=1) as hasher:
         digests = hasher.map(sha256_of, files)
-        for done, f in enumerate(files, 1):
-            episodes.append(episode_from_log(f, options, cache, note))
+        for done, (f, digest) in enumerate(zip(files, digests), 1):
+            try:
+                e = episode_from_log(f, options, cache, note)
+            except EmptyLogError:
+                note(f"{f} was cut before its first chunk was complete (a recording killed as its episode "
+                     "began): it holds no frame, so it is left out; delete it")
+            else:
+                e.source["sha256"] = digest
+                episodes.append(e)
             step(done, total)
-        for e, digest in zip(episodes, digests):
-            e.source["sha256"] = digest
     _check_duplicates(episodes, {episode_id(f): f for f in files})
     for done, bag in enumerate(bags, len(files) + 1):
         assert mapping is not None
         episodes += episodes_from_bag(bag, mapping, options)
         step(done, total)
+    if not episodes:
+        raise ReleaseError(f"no episode to convert: every input was left out ({said[-1] if said else 'no frames'})")
     ids = [e.id for e in episodes]
     if len(set(ids)) != len(ids):
         twice = sorted({i for i in ids if ids.count(i) > 1})

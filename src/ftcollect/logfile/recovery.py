@@ -37,7 +37,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from ftcollect import __version__
-from ftcollect.errors import RecoveryError
+from ftcollect.errors import EmptyLogError, RecoveryError
 from ftcollect.logfile.format import ACTIVE_SUFFIX, LIBRARY_PREFIX, METADATA_NAME
 from ftcollect.logfile.mcap_writer import McapWriter
 from ftcollect.logfile.reader import describe_non_mcap
@@ -324,7 +324,7 @@ def salvage_bytes(path: str | os.PathLike, data: bytes | None = None) -> tuple[b
     s = scan(src, w, data=raw)
     if s.frames == 0:
         bound = f" (the episode planned {s.planned_frames:,} frames)" if s.planned_frames else ""
-        raise RecoveryError(f"{src} was cut before its first chunk was complete: it holds no frame to recover"
+        raise EmptyLogError(f"{src} was cut before its first chunk was complete: it holds no frame to recover"
                             f"{bound}; delete it (the episode has to be recorded again)")
     w.add_metadata(RECOVERY_METADATA, {"source": src.name, "source_sha256": sha256_bytes(raw),
                                        "recovered_by": __version__,

@@ -93,6 +93,7 @@ class LogWriter:
                                                     "software_version": __version__,
                                                     **self.metadata}.items()})
         self._writer = w
+        self._file.flush()          # a killed process leaves an MCAP that says what it was, never 0 bytes
         self._layouts = layouts(self.joint_names, self.ft_frame, self.reference_frame)
         # frames wait in a block of message records until their chunk is full (or an event
         # comes): per frame only its arrays are copied in; see RecordBlock
