@@ -30,12 +30,12 @@ def _cli(*args: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory) -> dict[int, Path]:
+def logs(tmp_path_factory, seed_offset) -> dict[int, Path]:
     out = {}
     for c in (1, 3):                     # a horizontal plate and a vertical one
         d = tmp_path_factory.mktemp(f"csds{c}")
         text = _cli("csds", "--ik-class", str(c), "--duration", "40s", "--episode", "40s", "--hold", "5s",
-                    "--seed", "0", "--out", str(d))
+                    "--seed", str(seed_offset), "--out", str(d))
         assert "contacts 3" in text and "no contact 0" in text, text
         out[c] = next(d.glob("*.mcap"))
     return out
@@ -121,8 +121,8 @@ def test_csds_logs_convert_into_csds_configs(logs, tmp_path):
         assert np.abs(frames.y[:, 2]).max() > 20.0 or np.abs(frames.y[:, :3]).max() > 20.0
 
 
-def test_same_seed_same_log(logs, tmp_path):
-    _cli("csds", "--ik-class", "1", "--duration", "40s", "--episode", "40s", "--hold", "5s", "--seed", "0",
+def test_same_seed_same_log(logs, tmp_path, seed_offset):
+    _cli("csds", "--ik-class", "1", "--duration", "40s", "--episode", "40s", "--hold", "5s", "--seed", str(seed_offset),
          "--out", str(tmp_path))
     assert next(tmp_path.glob("*.mcap")).read_bytes() == logs[1].read_bytes()
 

@@ -36,11 +36,13 @@ def _cli(*args: str) -> str:
     return result.output
 
 
-def test_cli_run_writes_logs_that_mcap_and_rosbags_read(tmp_path):
-    out = _cli("fsds", "--ik-class", "1", "--frames", "700", "--episode", "5s", "--out", str(tmp_path), "--seed", "3")
+def test_cli_run_writes_logs_that_mcap_and_rosbags_read(tmp_path, seed_offset):
+    seed = 3 + seed_offset
+    out = _cli("fsds", "--ik-class", "1", "--frames", "700", "--episode", "5s", "--out", str(tmp_path), "--seed",
+               str(seed))
     assert "episodes 2, frames 700" in out
     logs = sorted(tmp_path.glob("*.mcap"))
-    assert [p.name for p in logs] == ["fsds_ik1_s3_e0000.mcap", "fsds_ik1_s3_e0001.mcap"]
+    assert [p.name for p in logs] == [f"fsds_ik1_s{seed}_e0000.mcap", f"fsds_ik1_s{seed}_e0001.mcap"]
     assert not list(tmp_path.glob("*.active"))
     for log, frames in zip(logs, (500, 200)):
         with open(log, "rb") as f:
@@ -65,7 +67,7 @@ def test_cli_run_writes_logs_that_mcap_and_rosbags_read(tmp_path):
     assert "/joint_states" in info and "100.0 Hz" in info and "IK class 1" in info
 
 
-def test_recorded_values_round_trip_bit_exactly(tmp_path):
+def test_recorded_values_round_trip_bit_exactly(tmp_path, seed_offset):
     """What the robot returned is what the log holds, to the bit."""
     frames = []
 
@@ -80,7 +82,7 @@ def test_recorded_values_round_trip_bit_exactly(tmp_path):
         robot.read_state = read_state
         return model, robot, operator
 
-    config = FsdsConfig(ik_class=2, frames=300, episode_frames=300, seed=1)
+    config = FsdsConfig(ik_class=2, frames=300, episode_frames=300, seed=1 + seed_offset)
     result = run_episode(config, EpisodeSpec(0, 99, 300), tmp_path, recording_backend)
     by_stamp = {round(s.stamp * 1e9): s for s in frames}
     with AnyReader([result.path], default_typestore=typestore()) as r:
@@ -153,14 +155,14 @@ def test_sigkill_leaves_earlier_episodes_intact_and_the_active_file_recoverable(
     np.testing.assert_array_equal(np.diff(stamps), 10_000_000)
 
 
-def test_same_seed_same_bytes_and_workers_give_the_same_episodes(tmp_path):
-    config = FsdsConfig(ik_class=3, frames=600, episode_frames=300, seed=5)
+def test_same_seed_same_bytes_and_workers_give_the_same_episodes(tmp_path, seed_offset):
+    config = FsdsConfig(ik_class=3, frames=600, episode_frames=300, seed=5 + seed_offset)
     a = collect_fsds(config, tmp_path / "a", sim_backend, workers=1)
     b = collect_fsds(config, tmp_path / "b", sim_backend, workers=1)
     c = collect_fsds(config, tmp_path / "c", sim_backend, workers=2)
     for x, y, z in zip(a.episodes, b.episodes, c.episodes):
         assert x.path.read_bytes() == y.path.read_bytes() == z.path.read_bytes()
-    other = collect_fsds(FsdsConfig(ik_class=3, frames=300, episode_frames=300, seed=6), tmp_path / "d", sim_backend)
+    other = collect_fsds(FsdsConfig(ik_class=3, frames=300, episode_frames=300, seed=6 + seed_offset), tmp_path / "d", sim_backend)
     assert other.episodes[0].path.read_bytes() != a.episodes[0].path.read_bytes()
 
 

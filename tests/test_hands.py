@@ -15,8 +15,8 @@ def _sample(gen: ManualContactGenerator, seconds: float, dt: float = 0.01) -> np
     return np.array(out)
 
 
-def test_manual_pushes_have_the_documented_statistics():
-    gen = ManualContactGenerator(seed=3, max_force=30.0, min_force=2.0, hold=(0.1, 1.0),
+def test_manual_pushes_have_the_documented_statistics(seed_offset):
+    gen = ManualContactGenerator(seed=3 + seed_offset, max_force=30.0, min_force=2.0, hold=(0.1, 1.0),
                                  transition=(0.1, 0.5), release=0.25)
     forces = _sample(gen, 300.0)
     strokes = [p for p in gen.pushes if p.end < 300.0]
@@ -37,7 +37,7 @@ def test_manual_pushes_have_the_documented_statistics():
     assert step.max() <= bound + 1e-9
     assert 0.6 < np.mean(magnitude > 0) < 0.95          # pushed most of the time, as the paper's FSDS
     # halfway through a blend the force is halfway between the two strokes
-    again = ManualContactGenerator(seed=3)
+    again = ManualContactGenerator(seed=3 + seed_offset)
     for a, b in zip(strokes[:50], strokes[1:51]):
         w = again.wrench(b.start + 0.5 * b.transition)
         np.testing.assert_allclose(np.zeros(3) if w is None else w.force, 0.5 * (a.force + b.force),
@@ -50,8 +50,8 @@ def test_manual_pushes_are_seeded():
     assert not np.array_equal(a, c)
 
 
-def test_a_push_is_applied_where_the_generator_says(sphere):
-    gen = ManualContactGenerator(seed=8, hold=(1.5, 1.5), transition=(0.3, 0.3), release=0.0)
+def test_a_push_is_applied_where_the_generator_says(sphere, seed_offset):
+    gen = ManualContactGenerator(seed=8 + seed_offset, hold=(1.5, 1.5), transition=(0.3, 0.3), release=0.0)
     with SimRobot(sphere, hand=gen) as robot:
         for _ in range(100):                                       # into the flat top
             robot.step()

@@ -58,8 +58,8 @@ def test_a_constant_pull_moves_the_tool_its_way_and_it_stops_when_released():
     assert np.linalg.norm(p2 - p1) < 0.002 and np.linalg.norm(p3 - p2) < 0.0003
 
 
-def test_hgds_follows_the_hand_inside_the_class_box_and_converts(tmp_path):
-    result = CliRunner().invoke(main, ["hgds", "--ik-class", "1", "--duration", "60s", "--seed", "2",
+def test_hgds_follows_the_hand_inside_the_class_box_and_converts(tmp_path, seed_offset):
+    result = CliRunner().invoke(main, ["hgds", "--ik-class", "1", "--duration", "60s", "--seed", str(2 + seed_offset),
                                        "--out", str(tmp_path / "logs")])
     assert result.exit_code == 0, result.output
     path = next((tmp_path / "logs").glob("hgds_ik1_*.mcap"))

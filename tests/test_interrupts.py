@@ -131,8 +131,11 @@ def test_a_signal_at_any_instant_leaves_only_whole_logs_and_says_what_was_writte
     assert said, text
     assert said.group(1) == at.sig.name
     assert (int(said.group(2)), int(said.group(4))) == (len(logs), frames), text
-    for p in logs:
-        assert f"wrote {p}" in text
+    if len(logs) <= 10:
+        for p in logs:
+            assert f"wrote {p}" in text
+    else:
+        assert f"wrote {len(logs)} logs to {out}: {logs[0].name}" in text and logs[-1].name in text
 
 
 def _whole_records(path: Path) -> tuple[int, bool]:

@@ -15,9 +15,9 @@ def _outcomes(path) -> list[dict]:
     return [e for _, e in read_log(path).events if e["event"] in ("success", "failure")]
 
 
-def test_aligned_pins_insert_to_full_depth_within_the_force_ceiling(tmp_path):
+def test_aligned_pins_insert_to_full_depth_within_the_force_ceiling(tmp_path, seed_offset):
     result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "40s", "--max-offset", "0",
-                                       "--max-tilt", "0", "--seed", "1", "--out", str(tmp_path / "logs")])
+                                       "--max-tilt", "0", "--seed", str(1 + seed_offset), "--out", str(tmp_path / "logs")])
     assert result.exit_code == 0, result.output
     path = next((tmp_path / "logs").glob("pids_ik1_*.mcap"))
     outcomes = _outcomes(path)
@@ -36,14 +36,15 @@ def test_aligned_pins_insert_to_full_depth_within_the_force_ceiling(tmp_path):
     assert (tmp_path / "reg" / "pi" / "1.0.0" / "data" / "pids_ik1").is_dir()
 
 
-def test_a_pin_that_cannot_go_in_is_a_logged_jam_and_the_recipe_goes_on(tmp_path):
+def test_a_pin_that_cannot_go_in_is_a_logged_jam_and_the_recipe_goes_on(tmp_path, seed_offset):
     # the class-1 holes made 0.2 mm narrower than the pin: no insertion can succeed
     text = (data_path("vs060", "ik_classes.toml").read_text()
             .replace("chamfer = 0.0025 }", "chamfer = 0.0025, diameter = 0.0198 }"))
     classes = tmp_path / "narrow.toml"
     classes.write_text(text)
     result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "50s", "--max-offset", "0",
-                                       "--max-tilt", "0", "--classes", str(classes), "--out", str(tmp_path / "logs")])
+                                       "--max-tilt", "0", "--classes", str(classes), "--seed", str(seed_offset),
+                                       "--out", str(tmp_path / "logs")])
     assert result.exit_code == 0, result.output
     outcomes = _outcomes(next((tmp_path / "logs").glob("*.mcap")))
     assert len(outcomes) >= 2, outcomes                            # it moved on to the next hole
@@ -63,7 +64,8 @@ def test_misaligned_pins_mostly_insert_and_every_trial_ends_as_a_logged_outcome(
     as a failed trial; and most trials insert. benchmarks/bench_pids.py measures the rate
     over hundreds of trials (~93 %, RESULTS.md); at 93 % the chance that 5 or fewer of 10
     insert is 2.4e-4 (1.6e-3 at 90 %), so 6 of the first 10 are asked for."""
-    result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "300s", "--episode", "150s",
+    # short episodes: a safety stop ends only its own episode, so ten trials end in any run
+    result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "360s", "--episode", "60s",
                                        "--workers", "2", "--seed", str(seed_offset), "--out", str(tmp_path / "logs")])
     assert result.exit_code == 0, result.output
     outcomes = []

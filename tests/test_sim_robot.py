@@ -39,8 +39,8 @@ def test_simrobot_is_a_robot(sphere):
         robot.step()
 
 
-def test_reports_only_quantized_measurements_and_keeps_truth_apart(sphere):
-    with SimRobot(sphere, seed=3) as robot:
+def test_reports_only_quantized_measurements_and_keeps_truth_apart(sphere, seed_offset):
+    with SimRobot(sphere, seed=3 + seed_offset) as robot:
         hold(robot, 10)
         state, truth = robot.read_state(), robot.truth()
     lsb = sphere.params.drive.encoder_lsb
@@ -116,10 +116,10 @@ def test_known_push_appears_in_ft_and_as_jacobian_transpose_in_currents(sphere, 
     assert np.abs(tau_ext).max() > 3 * tol.min()           # the test can see the push
 
 
-def test_gravity_compensation_holds_at_other_orientations(sphere):
+def test_gravity_compensation_holds_at_other_orientations(sphere, seed_offset):
     """Tared at home, the compensated reading stays ~0 when the sensor turns (weight moves)."""
     model = sphere
-    with SimRobot(model, seed=5) as robot:
+    with SimRobot(model, seed=5 + seed_offset) as robot:
         hold(robot, 20)
         bias = _tare(robot, model)
         q = robot.read_state().position
@@ -132,16 +132,20 @@ def test_gravity_compensation_holds_at_other_orientations(sphere):
     rot_home = model.sensor_rotation(model.home())
     rot_now = model.sensor_rotation(turned[-1].position)
     assert np.linalg.norm(rot_home.T @ rot_now - np.eye(3)) > 1.0   # the sensor did turn
-    np.testing.assert_allclose(_compensated(turned, model, bias), np.zeros(6), atol=0.05)
+    # the tare and the reading each average N_AVG samples of the sensor's white noise: 5 sigma
+    # of their difference (plus one LSB of rounding) bounds it for any seed
+    ft = model.ft_params
+    bound = 5 * ft.noise * np.sqrt(2 / N_AVG) + ft.lsb
+    assert np.all(np.abs(_compensated(turned, model, bias)) <= bound), (_compensated(turned, model, bias), bound)
 
 
 @pytest.mark.parametrize("direction", [+1.0, -1.0])
-def test_holding_still_currents_are_gravity_plus_hysteresis(sphere, direction):
+def test_holding_still_currents_are_gravity_plus_hysteresis(sphere, direction, seed_offset):
     """After a move, a static hold shows g(q) plus the hysteresis left by the move's
     direction (the bank stays saturated), within the averaged noise and the ripple."""
     model = sphere
     drive = model.params.drive
-    with SimRobot(model, seed=11) as robot:
+    with SimRobot(model, seed=11 + seed_offset) as robot:
         q0 = robot.read_state().position
         for s in np.linspace(0, 1, 101)[1:]:                # 0.1 rad in 1 s, all joints,
             robot.send_setpoint(q0 + direction * 0.05 * (1 - np.cos(np.pi * s)))  # smooth stop
@@ -158,10 +162,10 @@ def test_holding_still_currents_are_gravity_plus_hysteresis(sphere, direction):
     np.testing.assert_array_less(np.abs(residual), drive.hysteresis_amplitude + bound)
 
 
-def test_same_seed_same_arrays_different_seed_different_noise(sphere):
+def test_same_seed_same_arrays_different_seed_different_noise(sphere, seed_offset):
     def run(seed: int) -> tuple[np.ndarray, ...]:
         setpoints = sphere.home() + 0.2 * np.sin(np.linspace(0, 3, 200))[:, None]
-        with SimRobot(sphere, seed=seed, hand=ManualContactGenerator(seed=9, hold=(0.1, 0.3))) as robot:
+        with SimRobot(sphere, seed=seed, hand=ManualContactGenerator(seed=9 + seed_offset, hold=(0.1, 0.3))) as robot:
             states = []
             for q in setpoints:
                 robot.send_setpoint(q)
@@ -231,15 +235,15 @@ def test_control_period_must_be_whole_physics_steps(sphere):
         SimRobot(sphere, control_period=0.0075)
 
 
-def _touch_and_slide(model: RobotModel, contact_sleep: bool):
+def _touch_and_slide(model: RobotModel, contact_sleep: bool, seed_offset: int):
     """Sphere from 6 cm above the plate down to 2 mm into it, then sliding 75 mm."""
     down = np.diag([1.0, -1.0, -1.0])
     plate = model.scene.plate
     path = [(0.0, 0.085 - 0.0003 * k) for k in range(210)] + [(0.0005 * k, 0.022) for k in range(150)]
     tip = np.array([[plate.pos[0], plate.pos[1] + dy, plate.pos[2] + dz] for dy, dz in path])
     setpoints = solve_ik_path(model, "tool_tip", down, tip, model.home())
-    with SimRobot(model, seed=2, contact_sleep=contact_sleep, start=setpoints[0],
-                  hand=ManualContactGenerator(seed=4, start=0.5)) as robot:
+    with SimRobot(model, seed=2 + seed_offset, contact_sleep=contact_sleep, start=setpoints[0],
+                  hand=ManualContactGenerator(seed=4 + seed_offset, start=0.5)) as robot:
         positions, wrenches, truths = [], [], []
         for q in setpoints[1:]:
             robot.send_setpoint(q)
@@ -251,10 +255,10 @@ def _touch_and_slide(model: RobotModel, contact_sleep: bool):
         return np.array(positions), np.array(wrenches), np.array(truths), robot.contact_periods
 
 
-def test_contact_sleep_changes_nothing(models):
+def test_contact_sleep_changes_nothing(models, seed_offset):
     model = models["sphere_plate"]
-    q1, w1, t1, on = _touch_and_slide(model, contact_sleep=True)
-    q2, w2, t2, _ = _touch_and_slide(model, contact_sleep=False)
+    q1, w1, t1, on = _touch_and_slide(model, contact_sleep=True, seed_offset=seed_offset)
+    q2, w2, t2, _ = _touch_and_slide(model, contact_sleep=False, seed_offset=seed_offset)
     assert np.abs(t1[:, 2]).max() > 5.0                     # the sphere did press on the plate
     assert 0 < on < len(q1)                                 # detection slept part of the time
     np.testing.assert_array_equal(q1, q2)
@@ -262,11 +266,11 @@ def test_contact_sleep_changes_nothing(models):
     np.testing.assert_array_equal(t1, t2)
 
 
-def test_true_contact_wrench_matches_the_compensated_reading_when_pressing(models):
+def test_true_contact_wrench_matches_the_compensated_reading_when_pressing(models, seed_offset):
     """Pressed on the plate and sliding: the true contact wrench is what the sensor reads
     (up to noise and the tool's own inertia)."""
     model = models["sphere_plate"]
-    positions, wrenches, truths, _ = _touch_and_slide(model, contact_sleep=True)
+    positions, wrenches, truths, _ = _touch_and_slide(model, contact_sleep=True, seed_offset=seed_offset)
     rot = np.array([model.sensor_rotation(q) for q in positions])
     bias = model.tool.estimate_bias(wrenches[:20], rot[:20])   # tared in the air, hands off
     comp = model.tool.compensate(wrenches, rot, bias)
@@ -276,10 +280,10 @@ def test_true_contact_wrench_matches_the_compensated_reading_when_pressing(model
     np.testing.assert_allclose(comp[sliding], truths[sliding], atol=0.5)
 
 
-def _run_into_joint_limit(model: RobotModel, contact_sleep: bool) -> np.ndarray:
+def _run_into_joint_limit(model: RobotModel, contact_sleep: bool, seed_offset: int) -> np.ndarray:
     """Joint 5 ramps at 1 rad/s up to its limit and stops dead there: the servo overshoots
     into the limit constraint, after a long stretch with no constraint near."""
-    with SimRobot(model, seed=0, contact_sleep=contact_sleep) as robot:
+    with SimRobot(model, seed=seed_offset, contact_sleep=contact_sleep) as robot:
         q = robot.read_state().position
         hi = model.position_limits[4, 1]
         out = []
@@ -295,9 +299,9 @@ def _run_into_joint_limit(model: RobotModel, contact_sleep: bool) -> np.ndarray:
     return np.array(out)
 
 
-def test_constraint_sleep_keeps_joint_limits_exact(sphere):
-    awake = _run_into_joint_limit(sphere, contact_sleep=False)
-    asleep = _run_into_joint_limit(sphere, contact_sleep=True)
+def test_constraint_sleep_keeps_joint_limits_exact(sphere, seed_offset):
+    awake = _run_into_joint_limit(sphere, contact_sleep=False, seed_offset=seed_offset)
+    asleep = _run_into_joint_limit(sphere, contact_sleep=True, seed_offset=seed_offset)
     hi = sphere.position_limits[4, 1]
     assert awake[:, 4].max() > hi                           # the limit constraint did engage
     np.testing.assert_array_equal(asleep, awake)

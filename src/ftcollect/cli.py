@@ -208,8 +208,13 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
     for e in episodes:
         if e.stop_reason and e.written:
             click.echo(f"  episode {e.index} stopped: {e.stop_reason}")
-    for e in summary.written:
-        click.echo(f"  wrote {e.path} ({e.frames} frames)")
+    written = summary.written
+    if len(written) <= 10:
+        for e in written:
+            click.echo(f"  wrote {e.path} ({e.frames} frames)")
+    else:          # one screen: the first and the last
+        click.echo(f"  wrote {len(written)} logs to {out_dir}: {written[0].path.name} ({written[0].frames} frames) "
+                   f".. {written[-1].path.name} ({written[-1].frames} frames)")
     if summary.interrupted:
         open_ = [e for e in episodes if e.stop_reason == "interrupted" and e.written]
         cut = "".join(f"; episode {e.index} ended at frame {e.frames} (its log says \"interrupted\")" for e in open_)
@@ -250,7 +255,8 @@ def _force_range(text: str) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in text.split(","))
     except ValueError as exc:
-        raise click.BadParameter(f"{text!r}: give LOW,HIGH in newtons, e.g. 4,30") from exc
+        raise click.BadParameter(f"{text!r}: give LOW,HIGH in newtons, e.g. 4,30",
+                                 param_hint="--force-range") from exc
     return lo, hi
 
 

@@ -84,6 +84,7 @@ def collect(run_episode: RunEpisode[C], recipe: str, config: C, out_dir: str | P
     begin = time.perf_counter()
     results: list[EpisodeResult] = []
     counter = _pool_context().Value("q", 0)
+    workers = min(workers, len(jobs))          # a process per episode at most
     with interrupt.handle_signals(), _Poller(counter, progress):
         if workers <= 1:
             tick_loop.recorded = counter
