@@ -3,10 +3,13 @@
 A registry is a directory of <name>/<version>/ releases. `verify` recomputes every file's
 sha256 against the manifest, checks each Parquet file's schema and row count; `publish`
 copies a release into another registry and verifies the copy before it becomes visible.
+`read_verified` reads one file of a release and checks its sha256 on the way (what the
+training commands do with each file they read).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -38,6 +41,27 @@ def read_manifest(release: str | Path) -> dict:
         raise ReleaseError(f"{release} is not a release: cannot read {path.name} ({exc.strerror})") from exc
     except json.JSONDecodeError as exc:
         raise ReleaseError(f"{path} is not valid JSON: {exc}") from exc
+
+
+def read_verified(release: str | Path, rel: str, manifest: dict | None = None) -> bytes:
+    """The bytes of the file `rel` (a path inside the release, as the manifest lists it),
+    refused with a ReleaseError naming it when it is missing, unlisted, or its sha256
+    differs from the manifest's. One read of the file: the caller parses these bytes."""
+    root = Path(release)
+    m = manifest if manifest is not None else read_manifest(root)
+    expected = m.get("files", {}).get(rel)
+    what_to_do = (f"download or publish the release again (`ftcollect datasets verify {root}` lists "
+                  "every problem), or pass --no-verify to read it as it is")
+    if expected is None:
+        raise ReleaseError(f"{root / rel} is not in {root}/manifest.json, so its checksum cannot be "
+                           f"checked; {what_to_do}")
+    try:
+        data = (root / rel).read_bytes()
+    except OSError as exc:
+        raise ReleaseError(f"{root / rel} cannot be read ({exc.strerror}); {what_to_do}") from exc
+    if hashlib.sha256(data).hexdigest() != expected:
+        raise ReleaseError(f"{root / rel} is damaged: its sha256 differs from the manifest's; {what_to_do}")
+    return data
 
 
 def list_releases(registry: str | Path) -> list[ReleaseInfo]:

@@ -2,7 +2,8 @@
 
 A release's Parquet columns are read once into one float32 matrix per split; batches are
 index slices of it, never a per-sample `__getitem__`. Episodes stay contiguous and their
-start offsets are kept, so sequence windows can be cut without crossing an episode.
+start offsets are kept, so sequence windows can be cut without crossing an episode. Each
+file's checksum is checked against the manifest as it is read (`verify=False` skips it).
 """
 
 from __future__ import annotations
@@ -12,10 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from ftcollect.datasets.registry import read_manifest
+from ftcollect.datasets.registry import read_manifest, read_verified
+from ftcollect.datasets.release import SPLITS
 from ftcollect.errors import DataError
 from ftcollect.schemas.frames import CURRENT, FRAME_FORMAT_VERSION, Q, QD, QDD, SCHEMA, WRENCH
 
@@ -35,6 +38,7 @@ class Frames:
     y: np.ndarray               # (n, 6) float32: fx fy fz N, tx ty tz Nm
     starts: np.ndarray          # (n_episodes + 1,) int64 offsets of each episode, last = n
     episodes: tuple[str, ...]
+    period: float | None = None     # s between frames, measured from the time column
 
     def __len__(self) -> int:
         return len(self.x)
@@ -106,9 +110,50 @@ def check_inputs(release: str | Path, inputs: tuple[str, ...]) -> None:
         raise DataError(f"inputs {missing} are not columns of frame format {fmt}")
 
 
+def effort_meaning(manifest: dict) -> str:
+    """What the current columns (i1..i6) of a release were made from: ftcollect logs'
+    joint-state effort (the motor current, A), or the field and scale a bag mapping named."""
+    mapping = (manifest.get("converter") or {}).get("mapping")
+    if not mapping:
+        return "motor current (A): the effort of ftcollect logs' /joint_states"
+    topic = mapping.get("current_topic") or mapping.get("joint_states", "?")
+    robot = mapping.get("robot") or "unnamed"
+    return (f"{mapping.get('current_field', 'effort')} of {topic} x {mapping.get('current_scale', 1.0):g} "
+            f"as current (A), robot {robot} (bag mapping)")
+
+
+def splits_of(release: str | Path, config: str, manifest: dict | None = None) -> tuple[str, ...]:
+    """The splits a config of a release has, in SPLITS order."""
+    m = manifest if manifest is not None else read_manifest(release)
+    have = set(m.get("frames", {}).get(config, {}))
+    return tuple(s for s in SPLITS if s in have)
+
+
+def has_split(release: str | Path, config: str, split: str) -> bool:
+    return split in splits_of(release, config)
+
+
+def _period(time: np.ndarray, episode_change: np.ndarray) -> float | None:
+    """The median time step (s) between frames of the same episode; None for one frame."""
+    dt = np.diff(time)
+    same = np.ones(len(dt), dtype=bool)
+    same[episode_change - 1] = False
+    dt = dt[same]
+    return float(np.median(dt)) if len(dt) else None
+
+
+def same_period(a: float, b: float) -> bool:
+    return abs(a - b) <= 1e-3 * max(abs(a), abs(b))
+
+
 def load(release: str | Path, configs: tuple[str, ...], split: str,
-         inputs: tuple[str, ...] = INPUT_SETS["paper"]) -> Frames:
-    """One split of one or more configs as contiguous float32 arrays, episodes kept whole."""
+         inputs: tuple[str, ...] = INPUT_SETS["paper"], *, verify: bool = True) -> Frames:
+    """One split of one or more configs as contiguous float32 arrays, episodes kept whole.
+
+    With `verify` (the default) each file's sha256 is checked against the manifest as it
+    is read, and a damaged file is refused (ReleaseError) before any of it is used. The
+    frame period is measured from the time column; configs with different periods are
+    refused, since one model cannot take both."""
     root = Path(release)
     check_inputs(root, inputs)
     manifest = read_manifest(root)
@@ -116,24 +161,35 @@ def load(release: str | Path, configs: tuple[str, ...], split: str,
     ys: list[np.ndarray] = []
     starts: list[int] = [0]
     episodes: list[str] = []
+    periods: dict[str, float] = {}
     for config in configs:
         if config not in manifest.get("frames", {}):
             have = ", ".join(sorted(manifest.get("frames", {}))) or "none"
             raise DataError(f"{root} has no config {config!r}; it has: {have}")
         files = sorted((root / "data" / config).glob(f"{split}-*.parquet"))
-        if not files:
-            raise DataError(f"{root} config {config} has no {split!r} split "
-                            "(splits are train, validation, test)")
+        if split not in manifest["frames"][config] or not files:
+            have = ", ".join(splits_of(root, config, manifest)) or "none"
+            raise DataError(f"{root} config {config} has no {split!r} split; it has: {have} "
+                            "(a config needs 3 or more episodes for all three splits)")
         for f in files:
-            table = pq.read_table(f, columns=["episode", *inputs, *TARGET])
-            schema_cols = set(table.schema.names)
-            missing = [c for c in (*inputs, *TARGET) if c not in schema_cols]
-            if missing:
-                raise DataError(f"{f} lacks columns {missing}; verify the release "
-                                "(ftcollect datasets verify) or convert again")
+            columns = ["episode", "time", *inputs, *TARGET]
+            source: pa.BufferReader | Path = f
+            if verify:
+                source = pa.BufferReader(read_verified(root, f.relative_to(root).as_posix(), manifest))
+            try:
+                table = pq.read_table(source, columns=columns)
+            except (pa.ArrowInvalid, OSError) as exc:
+                raise DataError(f"{f} is not readable as Parquet ({exc}); verify the release "
+                                "(ftcollect datasets verify) or convert again") from exc
+            except KeyError as exc:
+                raise DataError(f"{f} lacks column {exc}; verify the release "
+                                "(ftcollect datasets verify) or convert again") from exc
             ep = table.column("episode").combine_chunks()
             # episodes are written contiguously; find where each begins
             change = np.flatnonzero(pc.not_equal(ep[1:], ep[:-1]).to_numpy(zero_copy_only=False)) + 1
+            period = _period(table.column("time").to_numpy(), change)
+            if period is not None:
+                periods.setdefault(config, period)
             base = starts[-1]
             for c in change:
                 starts.append(base + int(c))
@@ -142,13 +198,19 @@ def load(release: str | Path, configs: tuple[str, ...], split: str,
             episodes.extend(f"{config}/{ep[int(b)].as_py()}" for b in bounds if len(table))
             xs.append(np.column_stack([table.column(c).to_numpy() for c in inputs]).astype(np.float32))
             ys.append(np.column_stack([table.column(c).to_numpy() for c in TARGET]).astype(np.float32))
+    distinct = sorted(set(round(p, 9) for p in periods.values()))
+    if len(distinct) > 1 and not same_period(distinct[0], distinct[-1]):
+        listed = ", ".join(f"{c} {p * 1e3:g} ms" for c, p in periods.items())
+        raise DataError(f"the configs' frames have different periods ({listed}); one model takes one "
+                        "frame period: name configs of one rate in --configs")
     x = np.ascontiguousarray(np.concatenate(xs))
     y = np.ascontiguousarray(np.concatenate(ys))
     if len(x) == 0:
         raise DataError(f"{root} {configs} {split} split holds no frames")
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise DataError(f"{root} {configs} {split} holds non-finite values; verify the release")
-    return Frames(x, y, np.unique(np.asarray(starts, dtype=np.int64)), tuple(episodes))
+    period = next(iter(periods.values()), None)
+    return Frames(x, y, np.unique(np.asarray(starts, dtype=np.int64)), tuple(episodes), period)
 
 
 def window_ends(frames: Frames, length: int) -> np.ndarray:
