@@ -5,17 +5,29 @@ command (finetune, evaluate, export) reads.
     RUN/checkpoint.json    checkpoint_version, model (ModelConfig), train (TrainConfig),
                            inputs, target, normalization, dataset (the release: path, name,
                            version, frame format, manifest sha256, configs), frames per split,
-                           seed, best_epoch, metrics, curve, signals (frame period and
-                           derivative filter), torch version, finetuned_from (fine-tuned runs)
+                           validation (a split of the release, or the tail of each training
+                           episode held out), seed, best_epoch, metrics, curve, signals (what
+                           the data was made with: frame period, derivative filter, what the
+                           current columns hold), torch version, finetuned_from (fine-tuned runs)
     RUN/curve.png          the training curve (the ridge sweep for the linear model)
 
-CHECKPOINT_VERSION is the one version of this layout: `save_run` writes it, `load_run`
-refuses any other with a message that says what to do.
+CHECKPOINT_VERSION is the version `save_run` writes. Version 2 added signals.effort and
+validation; `load_run` reads versions 1 and 2 (a version 1 run's data is checked on what it
+recorded) and refuses any other with a message that says what to do.
+
+A run is written into a hidden directory beside RUN and renamed into place when complete
+(`writing_run`), so a failed run leaves nothing behind, and an existing run is replaced only
+when asked (`overwrite`), and only once the new one is complete.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import pickle
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,12 +35,24 @@ from typing import Any
 import torch
 
 from ftcollect.datasets.registry import read_manifest
-from ftcollect.errors import CheckpointError, DataError
-from ftcollect.train.data import Normalization, check_inputs
+from ftcollect.errors import CheckpointError, DataError, ModelConfigError
+from ftcollect.train.data import Frames, Normalization, check_inputs, effort_meaning, same_period
 from ftcollect.train.models import Estimator, ModelConfig, build
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+READS = (1, 2)
+RUN_FILES = ("checkpoint.json", "model.pt")
 
+
+def describe_filter(d: dict) -> str:
+    """'causal 3rd-order Butterworth at 10 Hz' from DerivativeFilter.as_dict()."""
+    order = int(d.get("order", 3))
+    nth = {1: "1st", 2: "2nd", 3: "3rd"}.get(order, f"{order}th")
+    return f"{'causal' if d.get('causal', True) else 'zero-phase'} {nth}-order Butterworth at {d.get('cutoff', '?'):g} Hz"
+
+
+def _period(p: float) -> str:
+    return f"{p * 1e3:g} ms ({1 / p:g} Hz)"
 
 
 @dataclass
@@ -52,11 +76,88 @@ class Run:
             raise CheckpointError(
                 f"{self.path} was trained on frame format {trained} "
                 f"({self.meta['dataset']['name']} {self.meta['dataset']['version']}); {release} has "
-                f"format {have}, whose inputs differ. Train or fine-tune a model on that release")
+                f"format {have}, whose inputs differ. Train a model on that release, or give this one "
+                f"a release of format {trained.split('.')[0]}.x")
         try:
             check_inputs(release, self.inputs)
         except DataError as exc:
             raise CheckpointError(f"{self.path} cannot read {release}: {exc}") from exc
+
+    def differences(self, release: str | Path, frames: Frames) -> list[tuple[str, str]]:
+        """How the data of `release` (its manifest, and `frames` read from it) differs from
+        what this model was trained on: ('what: trained on X, this release has Y', what
+        would make data like the model's) each."""
+        manifest = read_manifest(release)
+        signals = self.meta.get("signals") or {}
+        out = []
+        trained_period = signals.get("period")
+        if trained_period and frames.period and not same_period(trained_period, frames.period):
+            out.append((f"frame period: trained on {_period(trained_period)}, this release has "
+                        f"{_period(frames.period)}", f"record at {1 / trained_period:g} Hz (--control-rate)"))
+        trained_filter = signals.get("derivative") or {}
+        have_filter = (manifest.get("converter") or {}).get("derivative") or {}
+        keys = ("cutoff", "order", "causal")
+        if trained_filter and have_filter and any(trained_filter.get(k) != have_filter.get(k) for k in keys):
+            flags = f"--cutoff {trained_filter.get('cutoff', 10.0):g}" + \
+                ("" if trained_filter.get("causal", True) else " --zero-phase")
+            out.append((f"derivative filter of q̇, q̈: trained on {describe_filter(trained_filter)}, this release "
+                        f"has {describe_filter(have_filter)}", f"convert the logs again with {flags}"))
+        trained_effort = signals.get("effort")      # not recorded by checkpoint version 1
+        have_effort = effort_meaning(manifest)
+        if trained_effort and trained_effort != have_effort:
+            out.append((f"what the current inputs hold: trained on {trained_effort}, this release has "
+                        f"{have_effort}", "give it data whose currents come from where its training data's did"))
+        return out
+
+    def check_data(self, release: str | Path, frames: Frames) -> None:
+        """Refuse data made unlike this model's training data, naming every difference."""
+        found = self.differences(release, frames)
+        if found:
+            raise CheckpointError(
+                f"{self.path} was trained on data made unlike {release}: " + "; ".join(t for t, _ in found)
+                + ". To use this model, " + ", ".join(a for _, a in found) + "; or train a model on this release")
+
+
+def check_run_dir(out: str | Path, overwrite: bool) -> None:
+    """Refuse to write a run to `out` when that would replace something, unless `overwrite`
+    is given and `out` is a run (a directory with checkpoint.json): nothing else is ever
+    removed."""
+    root = Path(out)
+    if root.exists() and not root.is_dir():
+        raise CheckpointError(f"{root} is a file, not a run directory: choose another --out")
+    if root.is_dir() and any(root.iterdir()):
+        if not overwrite:
+            raise CheckpointError(f"{root} exists and is not empty; choose another --out, or pass --overwrite "
+                                  "to replace the run in it")
+        if not (root / "checkpoint.json").is_file():
+            raise CheckpointError(f"{root} is not a training run (no checkpoint.json) and is not empty; "
+                                  "--overwrite replaces only a run directory: choose another --out")
+
+
+@contextmanager
+def writing_run(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
+    """A hidden directory beside `out` to write a run into; when the block ends without an
+    error it becomes `out` (an existing run there is replaced only with `overwrite`, see
+    `check_run_dir`); on an error it is removed and `out` is left as it was."""
+    root = Path(out)
+    check_run_dir(root, overwrite)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        yield tmp
+        check_run_dir(root, overwrite)          # again: something may have appeared meanwhile
+        if root.exists():
+            old = root.parent / f".{root.name}.old-{os.getpid()}"
+            os.rename(root, old)
+            os.rename(tmp, root)
+            shutil.rmtree(old)
+        else:
+            os.rename(tmp, root)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def save_run(run_dir: str | Path, estimator: Estimator, meta: dict[str, Any]) -> Path:
@@ -71,22 +172,44 @@ def save_run(run_dir: str | Path, estimator: Estimator, meta: dict[str, Any]) ->
 
 def load_run(path: str | Path) -> Run:
     root = Path(path)
+    source = root / "checkpoint.json"
+    if not source.is_file():
+        raise CheckpointError(f"{root} is not a training run: it has no checkpoint.json "
+                              "(make one with `ftcollect train`)")
     try:
-        meta = json.loads((root / "checkpoint.json").read_text())
+        meta = json.loads(source.read_text())
     except OSError as exc:
-        raise CheckpointError(f"{root} is not a training run: no readable checkpoint.json "
-                              "(make one with `ftcollect train`)") from exc
-    if meta.get("checkpoint_version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{root} has checkpoint version {meta.get('checkpoint_version')}; this "
-                              f"ftcollect reads version {CHECKPOINT_VERSION}. Train it again")
-    config = ModelConfig(**meta["model"])
-    inputs = tuple(meta["inputs"])
-    norm = Normalization.from_dict(meta["normalization"])
-    net = build(config, len(inputs), len(meta["target"]), inputs)
-    estimator = Estimator(net, norm.x_mean, norm.x_std, norm.y_mean, norm.y_std)
+        raise CheckpointError(f"{source} cannot be read ({exc.strerror})") from exc
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{source} is damaged (not valid JSON: {exc}); train the model again") from exc
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{source} is damaged (not a JSON object); train the model again")
+    version = meta.get("checkpoint_version")
+    if version not in READS:
+        newer = isinstance(version, int) and version > CHECKPOINT_VERSION
+        raise CheckpointError(f"{root} has checkpoint version {version}; this ftcollect reads versions "
+                              f"{', '.join(map(str, READS))}. "
+                              + ("Upgrade ftcollect to read it" if newer else "Train it again"))
     try:
-        estimator.load_state_dict(torch.load(root / "model.pt", map_location="cpu", weights_only=True))
-    except (OSError, RuntimeError) as exc:
-        raise CheckpointError(f"{root}/model.pt does not load into a {config.label}: {exc}") from exc
+        config = ModelConfig(**meta["model"])
+        inputs = tuple(meta["inputs"])
+        norm = Normalization.from_dict(meta["normalization"])
+        target = meta["target"]
+        meta["dataset"]["format_version"]
+    except (KeyError, TypeError, ValueError, ModelConfigError) as exc:
+        raise CheckpointError(f"{source} is damaged or incomplete ({type(exc).__name__}: {exc}); "
+                              "train the model again") from exc
+    net = build(config, len(inputs), len(target), inputs)
+    estimator = Estimator(net, norm.x_mean, norm.x_std, norm.y_mean, norm.y_std)
+    weights = root / "model.pt"
+    if not weights.is_file():
+        raise CheckpointError(f"{root} has no model.pt (the weights); copy the whole run directory, "
+                              "or train the model again")
+    try:
+        estimator.load_state_dict(torch.load(weights, map_location="cpu", weights_only=True))
+    except (OSError, RuntimeError, EOFError, ValueError, KeyError, pickle.UnpicklingError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:120]
+        raise CheckpointError(f"{weights} does not load into a {config.label} ({first}): it is damaged or "
+                              "from another model; copy the run again or train the model again") from exc
     estimator.eval()
     return Run(root, meta, config, inputs, norm, estimator)
