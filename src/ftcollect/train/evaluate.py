@@ -8,6 +8,7 @@ floor every model must beat.
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import cast
@@ -15,10 +16,11 @@ from typing import cast
 import numpy as np
 import torch
 
+from ftcollect.datasets.registry import read_manifest
 from ftcollect.errors import TrainError
 from ftcollect.schemas.frames import AXES
 from ftcollect.train.checkpoint import Run
-from ftcollect.train.data import DataError, Frames, load, parse_configs, window_ends
+from ftcollect.train.data import Frames, has_split, load, parse_configs, window_ends
 from ftcollect.train.models import LSTMNet
 
 HEADER = ("Fx", "Fy", "Fz", "Tx", "Ty", "Tz")
@@ -31,21 +33,30 @@ class Score:
     frames: int
 
 
-def predict(run: Run, frames: Frames, batch_size: int = 8192) -> tuple[np.ndarray, np.ndarray]:
-    """(indices, wrench estimates) over the frames `run` can estimate."""
+Counter = Callable[[int], None]
+
+
+def predict(run: Run, frames: Frames, batch_size: int = 8192, progress: Counter | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, wrench estimates) over the frames `run` can estimate; `progress(n)` after
+    each batch, n frames of `frames` done (len(frames) in all)."""
     ends = window_ends(frames, run.config.window)
     x = torch.from_numpy(frames.x)
     offsets = torch.arange(-(run.config.window - 1), 1)
     out = []
+    if progress:
+        progress(len(frames) - len(ends))          # the frames no window ends on
     with torch.no_grad():
         for start in range(0, len(ends), batch_size):
             idx = torch.from_numpy(ends[start:start + batch_size])
             batch = x[idx] if run.config.window == 1 else x[idx[:, None] + offsets]
             out.append(run.estimator(batch).numpy())
+            if progress:
+                progress(len(idx))
     return ends, np.concatenate(out).astype(np.float64)
 
 
-def predict_carried(run: Run, frames: Frames) -> tuple[np.ndarray, np.ndarray]:
+def predict_carried(run: Run, frames: Frames, progress: Counter | None = None) -> tuple[np.ndarray, np.ndarray]:
     """An LSTM as it runs online: each episode from its first frame with the state carried
     (not reset every window), scored on the same frames as `predict`."""
     est = run.estimator
@@ -56,6 +67,8 @@ def predict_carried(run: Run, frames: Frames) -> tuple[np.ndarray, np.ndarray]:
             x = (torch.from_numpy(frames.x[a:b]) - est.x_mean) / est.x_std
             seq, _ = net.lstm(net.fc_in(x[None]))
             out.append((net.fc_out(seq[0]) * est.y_std + est.y_mean).numpy())
+            if progress:
+                progress(int(b - a))
     ends = window_ends(frames, run.config.window)
     return ends, np.concatenate(out).astype(np.float64)[ends]
 
@@ -64,30 +77,54 @@ def rmse(estimate: np.ndarray, measured: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((estimate - measured.astype(np.float64)) ** 2, axis=0))
 
 
-def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], split: str = "test"
+def passes(runs: list[Run]) -> int:
+    """How many times evaluate runs over the split's frames: once per model, twice for an LSTM."""
+    return sum(2 if r.config.kind == "lstm" else 1 for r in runs)
+
+
+def work(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], split: str = "test") -> int:
+    """The frames `evaluate` will count through `progress`: the split's frames (from the
+    manifest) times `passes`; 0 when the manifest does not say."""
+    frames = read_manifest(release).get("frames", {})
+    n = sum(int(frames.get(c, {}).get(split, 0)) for c in parse_configs(configs))
+    return n * passes(runs)
+
+
+def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], split: str = "test", *,
+             verify: bool = True, progress: Counter | None = None
              ) -> tuple[list[Score], dict[str, tuple[np.ndarray, np.ndarray]], Frames]:
+    """Score `runs` on `split` of `configs`, beside the mean predictor. Every run must have
+    been trained on data made like this release's (Run.check_release, Run.check_data); with
+    `verify` every file read is checked against the manifest's checksums. `progress(n)`:
+    n more frames scored, `work(...)` in all."""
     names = parse_configs(configs)
+    if not runs:
+        raise TrainError("no models to evaluate: give one or more run directories (--model RUN)")
     for run in runs:
         run.check_release(release)
     inputs = runs[0].inputs
     if any(r.inputs != inputs for r in runs):
-        raise TrainError("models with different input sets cannot share one table; evaluate them apart")
-    frames = load(release, names, split, inputs)
+        listed = "; ".join(f"{r.path} takes {len(r.inputs)} ({', '.join(r.inputs)})" for r in runs)
+        raise TrainError(f"models with different input sets cannot share one table ({listed}); "
+                         "evaluate them apart")
+    frames = load(release, names, split, inputs, verify=verify)
+    for run in runs:
+        run.check_data(release, frames)
     # the mean predictor: the mean wrench of the training split of the configs evaluated
     # (for a fine-tuned model that is not the base model's training mean)
-    try:
-        baseline = load(release, names, "train", inputs).y.astype(np.float64).mean(axis=0)
-    except DataError:
+    if all(has_split(release, c, "train") for c in names):
+        baseline = load(release, names, "train", inputs, verify=verify).y.astype(np.float64).mean(axis=0)
+    else:
         baseline = runs[0].normalization.y_mean
     scores = [Score("mean of training split", rmse(np.broadcast_to(baseline, frames.y.shape), frames.y),
                     len(frames))]
     estimates = {}
     for run in runs:
-        idx, est = predict(run, frames)
+        idx, est = predict(run, frames, progress=progress)
         scores.append(Score(run.label, rmse(est, frames.y[idx]), len(idx)))
         estimates[run.label] = (idx, est)
         if run.config.kind == "lstm":
-            idx, est = predict_carried(run, frames)
+            idx, est = predict_carried(run, frames, progress)
             label = f"{run.label}, state carried"
             scores.append(Score(label, rmse(est, frames.y[idx]), len(idx)))
             estimates[label] = (idx, est)

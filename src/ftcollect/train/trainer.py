@@ -1,5 +1,7 @@
 """Train an estimator on a release: Adam on MSE of the normalized wrench, early stopping on
-the validation split, the best epoch kept.
+the validation split, the best epoch kept. A config without a validation split (too few
+episodes) is validated on the last HOLDOUT of each of its training episodes, in time, and
+the run says so.
 
 Batches are index slices of tensors that hold the whole split (windows are gathered from
 their end indices), so the loop costs what the model costs. Deterministic on CPU from the
@@ -10,20 +12,20 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 import torch
 from torch import nn
 
 from ftcollect.datasets.registry import read_manifest
-from ftcollect.errors import TrainError
-from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, load, parse_configs,
-                                  release_ref, window_ends)
-from ftcollect.train.checkpoint import Run, save_run
+from ftcollect.errors import DataError, ReleaseError, TrainError
+from ftcollect.train.checkpoint import Run, check_run_dir, save_run, writing_run
+from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, effort_meaning, has_split, load,
+                                  parse_configs, release_ref, window_ends)
 from ftcollect.train.models import Estimator, LinearModel, ModelConfig, build
 from ftcollect.train.plots import plot_curve, plot_ridge
 
@@ -213,27 +215,108 @@ def fit_ridge(net: LinearModel, train: Tensors, val: Tensors, chunk: int = 65536
     return state, [row], n / seconds, sweep
 
 
+HOLDOUT = 0.1      # share of each training episode's end held out when a config has no validation split
+
+Notify = Callable[[str], None]
+
+
+def _notify(notify: Notify | None, text: str) -> None:
+    if notify is not None:
+        notify(text)
+    else:
+        warnings.warn(text, stacklevel=3)
+
+
+def hold_out_tails(frames: Frames, share: float, select: Callable[[str], bool]) -> tuple[Frames, Frames]:
+    """(kept, held out): the last `share` of each selected episode, in time, held out; other
+    episodes (and episodes of one frame) stay whole in `kept`. Both keep episodes contiguous."""
+    keep_parts: list[np.ndarray] = []
+    out_parts: list[np.ndarray] = []
+    keep_starts, out_starts = [0], [0]
+    keep_eps: list[str] = []
+    out_eps: list[str] = []
+    for name, a, b in zip(frames.episodes, frames.starts[:-1], frames.starts[1:]):
+        a, b = int(a), int(b)
+        cut = b - (max(1, round(share * (b - a))) if select(name) and b - a >= 2 else 0)
+        keep_parts.append(np.arange(a, cut))
+        keep_starts.append(keep_starts[-1] + cut - a)
+        keep_eps.append(name)
+        if cut < b:
+            out_parts.append(np.arange(cut, b))
+            out_starts.append(out_starts[-1] + b - cut)
+            out_eps.append(name)
+
+    def take(parts: list[np.ndarray], starts: list[int], eps: list[str]) -> Frames:
+        idx = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        return Frames(frames.x[idx], frames.y[idx], np.asarray(starts, dtype=np.int64), tuple(eps), frames.period)
+
+    return take(keep_parts, keep_starts, keep_eps), take(out_parts, out_starts, out_eps)
+
+
+def _validation(release: str | Path, names: tuple[str, ...], inputs: tuple[str, ...], train_frames: Frames,
+                verify: bool, notify: Notify | None) -> tuple[Frames, Frames, dict]:
+    """(training frames, validation frames, what the checkpoint records about validation):
+    the configs' validation splits; for a config without one, the last HOLDOUT of each of
+    its training episodes, in time, said through `notify`."""
+    lacking = tuple(c for c in names if not has_split(release, c, "validation"))
+    having = tuple(c for c in names if c not in lacking)
+    parts = [load(release, having, "validation", inputs, verify=verify)] if having else []
+    record: dict = {"splits": list(having)}
+    if lacking:
+        train_frames, held = hold_out_tails(train_frames, HOLDOUT, lambda e: e.split("/", 1)[0] in lacking)
+        if len(held) == 0:
+            raise DataError(f"{', '.join(lacking)} has no validation split and its training episodes are too short "
+                            "to hold out a part: collect longer or more episodes")
+        parts.append(held)
+        record["held_out"] = {"configs": list(lacking), "share": HOLDOUT, "episodes": len(held.episodes),
+                              "frames": len(held)}
+        _notify(notify, f"{', '.join(lacking)} {'has' if len(lacking) == 1 else 'have'} no validation split: "
+                        f"held out the last {HOLDOUT:.0%} of each of {len(held.episodes)} training episode(s) "
+                        f"in time ({len(held):,} frames) as validation")
+    val = parts[0] if len(parts) == 1 else concat(*parts)
+    return train_frames, val, record
+
+
 def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
-          progress: Callable[[Epoch, bool], None] | None = None,
-          init: dict | None = None, extra: Frames | None = None) -> RunResult:
-    """Train on `configs` of `release`; write the run (checkpoint, curve) to `out`."""
+          progress: Callable[[Epoch, bool], None] | None = None, *, overwrite: bool = False,
+          verify: bool = True, notify: Notify | None = None) -> RunResult:
+    """Train on `configs` of `release`; write the run (checkpoint, curve) to `out`.
+
+    `out` must not hold anything yet, or, with `overwrite`, hold a run, which the new run
+    replaces once complete. With `verify` every file read is checked against the manifest's
+    checksums. A config without a validation split is validated on the end of its training
+    episodes (HOLDOUT), said through `notify` (a warning when None)."""
+    return _train(release, configs, config, out, progress, overwrite=overwrite, verify=verify, notify=notify)
+
+
+def _train(release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
+           progress: Callable[[Epoch, bool], None] | None, *, overwrite: bool, verify: bool,
+           notify: Notify | None, base: Run | None = None, base_share: float = 0.0) -> RunResult:
     if config.inputs not in INPUT_SETS:
         raise TrainError(f"input set {config.inputs!r} is not one of {', '.join(INPUT_SETS)}")
     inputs = INPUT_SETS[config.inputs]
     names = parse_configs(configs)
     device = pick_device(config.device)
+    check_run_dir(out, overwrite)
+    if base is not None:
+        base.check_release(release)
     torch.manual_seed(config.seed)
-    train_frames = load(release, names, "train", inputs)
+    train_frames = load(release, names, "train", inputs, verify=verify)
+    if base is not None:
+        base.check_data(release, train_frames)
+    train_frames, val_frames, validation = _validation(release, names, inputs, train_frames, verify, notify)
+    extra, mixed = (_base_frames(base, base_share, verify, notify) if base is not None and base_share > 0
+                    else (None, None))
     if extra is not None:
         train_frames = concat(train_frames, extra)
-    val_frames = load(release, names, "validation", inputs)
-    norm = Normalization.from_dict(init["normalization"]) if init else Normalization.of(train_frames)
+    norm = base.normalization if base is not None else Normalization.of(train_frames)
     window = config.model.window
     train_t = Tensors(train_frames, norm, window, device)
     val_t = Tensors(val_frames, norm, window, device)
     net = build(config.model, len(inputs), len(TARGET), inputs).to(device)
-    if init:
-        net.load_state_dict(init["state"])
+    if base is not None:
+        net.load_state_dict({k.removeprefix("net."): v for k, v in base.estimator.state_dict().items()
+                             if k.startswith("net.")})
     sweep = None
     if isinstance(net, LinearModel):
         net.features.set_normalization(norm.x_mean, norm.x_std)
@@ -251,51 +334,84 @@ def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConf
         "normalization": norm.as_dict(),
         "dataset": release_ref(release, names).as_dict(),
         "frames": {"train": len(train_frames), "validation": len(val_frames)},
+        "validation": validation,
+        "verified": verify,
         "seed": config.seed,
         "best_epoch": best.epoch,
         "metrics": {"val_mse_normalized": best.val_loss, "train_frames_per_second": fps,
                     **({"ridge": sweep} if sweep else {})},
         "curve": [asdict(e) for e in curve],
-        "signals": signal_settings(release, names),
+        "signals": signal_settings(release, train_frames),
         "torch": torch.__version__,
     }
-    if init:
-        meta["finetuned_from"] = init.get("source")
-    run = save_run(out, estimator, meta)
-    if sweep:
-        plot_ridge(sweep, run / "curve.png", config.model.label)
-    else:
-        plot_curve([e.train_loss for e in curve], [e.val_loss for e in curve], run / "curve.png", config.model.label)
-    return RunResult(run, best.epoch, best.val_loss, curve, fps, sweep)
+    if base is not None:
+        meta["finetuned_from"] = {"run": str(base.path), "dataset": base.meta["dataset"], "base_share": base_share,
+                                  **({"mixed_in": mixed} if mixed else {})}
+    with writing_run(out, overwrite) as tmp:
+        save_run(tmp, estimator, meta)
+        if sweep:
+            plot_ridge(sweep, tmp / "curve.png", config.model.label)
+        else:
+            plot_curve([e.train_loss for e in curve], [e.val_loss for e in curve], tmp / "curve.png",
+                       config.model.label)
+    return RunResult(Path(out), best.epoch, best.val_loss, curve, fps, sweep)
 
 
-def signal_settings(release: str | Path, configs: tuple[str, ...]) -> dict:
-    """The frame period and derivative filter the release was made with: what an online
-    estimator must reproduce to feed the model the same q̇, q̈."""
+def signal_settings(release: str | Path, frames: Frames) -> dict:
+    """What the release's frames were made with, which an online estimator must reproduce
+    and later data must match: the frame period (s), the derivative filter of q̇ and q̈ and
+    what the current columns hold."""
     manifest = read_manifest(release)
-    first = sorted((Path(release) / "data" / configs[0]).glob("train-*.parquet"))[0]
-    t = pq.read_table(first, columns=["time"]).column("time").to_numpy()[:2000]
-    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.01
-    return {"period": period, "derivative": manifest.get("converter", {}).get("derivative", {})}
+    return {"period": frames.period if frames.period else 0.01,
+            "derivative": (manifest.get("converter") or {}).get("derivative", {}),
+            "effort": effort_meaning(manifest)}
 
 
-def concat(a: Frames, b: Frames) -> Frames:
-    return Frames(np.concatenate([a.x, b.x]), np.concatenate([a.y, b.y]),
-                  np.concatenate([a.starts, b.starts[1:] + len(a)]), a.episodes + b.episodes)
+def concat(a: Frames, *more: Frames) -> Frames:
+    for b in more:
+        a = Frames(np.concatenate([a.x, b.x]), np.concatenate([a.y, b.y]),
+                   np.concatenate([a.starts, b.starts[1:] + len(a)]), a.episodes + b.episodes, a.period)
+    return a
+
+
+def _base_frames(run: Run, share: float, verify: bool, notify: Notify | None) -> tuple[Frames, dict]:
+    """The first `share` of the base run's training frames (whole episodes, the last one cut
+    where the share ends), and what was mixed in, said through `notify`."""
+    ref = run.meta["dataset"]
+    try:
+        base = load(ref["path"], tuple(ref["configs"]), "train", tuple(run.inputs), verify=verify)
+    except ReleaseError as exc:
+        raise TrainError(f"--base-share mixes in the base run's training data, from {ref['path']} "
+                         f"(recorded in {run.path}/checkpoint.json): {exc}; or pass --base-share 0 to "
+                         "fine-tune without it") from exc
+    end = max(1, round(share * len(base)))
+    whole = int(np.searchsorted(base.starts, end, side="right")) - 1     # episodes entirely inside
+    starts = base.starts[base.starts < end].tolist() + [end]
+    n_eps = len(starts) - 1
+    extra = Frames(base.x[:end], base.y[:end], np.asarray(starts, dtype=np.int64), base.episodes[:n_eps], base.period)
+    total_eps = len(base.starts) - 1
+    cut = n_eps - whole
+    _notify(notify, f"mixed in {end:,} of the base run's {len(base):,} training frames ({end / len(base):.0%}, "
+                    f"--base-share {share:g}): {whole} whole episode(s)"
+                    + (" and the first part of another" if cut else "")
+                    + f" of its {total_eps} ({', '.join(ref['configs'])})")
+    return extra, {"frames": end, "of_frames": len(base), "episodes": n_eps, "of_episodes": total_eps,
+                   "last_cut": bool(cut)}
 
 
 def finetune(run: Run, release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
-             base_share: float = 0.0, progress: Callable[[Epoch, bool], None] | None = None) -> RunResult:
+             base_share: float = 0.0, progress: Callable[[Epoch, bool], None] | None = None, *,
+             overwrite: bool = False, verify: bool = True, notify: Notify | None = None) -> RunResult:
     """Start from a trained run (its weights and normalization) and train on other configs,
-    optionally mixing in the first `base_share` of the base run's training episodes."""
-    extra = None
-    if base_share > 0:
-        ref = run.meta["dataset"]
-        base = load(ref["path"], tuple(ref["configs"]), "train", tuple(run.inputs))
-        keep = max(1, round(base_share * (len(base.starts) - 1)))
-        end = int(base.starts[keep])
-        extra = Frames(base.x[:end], base.y[:end], base.starts[:keep + 1], base.episodes[:keep])
-    state = {k.removeprefix("net."): v for k, v in run.estimator.state_dict().items() if k.startswith("net.")}
-    init = {"normalization": run.meta["normalization"], "state": state,
-            "source": {"run": str(run.path), "dataset": run.meta["dataset"], "base_share": base_share}}
-    return train(release, configs, config, out, progress, init=init, extra=extra)
+    optionally mixing in the first `base_share` of the base run's training frames. The
+    release must be made as the base run's data was (Run.check_data)."""
+    if config.model != run.config:
+        raise TrainError(f"fine-tuning keeps the base model: {run.path} is a {run.config.label} "
+                         f"({run.config.as_dict()}), asked for {config.model.as_dict()}")
+    if INPUT_SETS.get(config.inputs) != run.inputs:
+        raise TrainError(f"fine-tuning keeps the base model's input set: {run.path} takes "
+                         f"{', '.join(run.inputs)}; asked for input set {config.inputs!r}")
+    if not 0.0 <= base_share <= 1.0:
+        raise TrainError(f"--base-share {base_share:g}: give a share between 0 and 1")
+    return _train(release, configs, config, out, progress, overwrite=overwrite, verify=verify, notify=notify,
+                  base=run, base_share=base_share)
