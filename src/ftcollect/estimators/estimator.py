@@ -1,7 +1,9 @@
 """The online wrench estimator: raw joint positions and currents in, newtons out.
 
 It loads an artefact written by `ftcollect export` (TorchScript needs torch; ONNX needs
-onnxruntime, not torch) and its JSON sidecar. Each control tick, `step(q, current)` derives
+onnxruntime, not torch) and its JSON sidecar, the artefact's name with .json appended
+(estimator.onnx.json; exports before that wrote one estimator.json for the last format,
+still read when it names this artefact's format). Each control tick, `step(q, current)` derives
 q̇ and q̈ with the same `Differentiator` the converter used for the training data (same
 period, same filter), assembles the inputs in the order the model was trained on and runs
 the network: the MLP on the frame, the LSTM one step with its state carried, the CNN on
@@ -23,14 +25,38 @@ from ftcollect.errors import EstimatorError
 
 
 
+FORMAT_OF_SUFFIX = {".onnx": "onnx", ".pt": "torchscript"}
+
+
+def read_sidecar(path: Path) -> dict[str, Any]:
+    """The sidecar of the artefact `path`: NAME.json (e.g. estimator.onnx.json), or the
+    older shared STEM.json when it names this artefact's format."""
+    if not path.is_file():
+        raise EstimatorError(f"{path} does not exist: give the path of an exported estimator "
+                             "(ftcollect export writes RUN/estimator.onnx or .pt)")
+    fmt = FORMAT_OF_SUFFIX.get(path.suffix)
+    if fmt is None:
+        raise EstimatorError(f"{path}: an estimator ends in .onnx or .pt")
+    own, shared = path.with_name(path.name + ".json"), path.with_suffix(".json")
+    for candidate in (own, shared):
+        try:
+            meta = json.loads(candidate.read_text())
+        except OSError:
+            continue
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise EstimatorError(f"{candidate} is damaged (not valid JSON: {exc}); export the run again "
+                                 "with `ftcollect export --overwrite`") from exc
+        if candidate == own or meta.get("format") == fmt:
+            return meta
+        raise EstimatorError(f"{path}: {shared.name} describes the {meta.get('format')} export, not this "
+                             f"one; export the run again with `ftcollect export --format {fmt} --overwrite`")
+    raise EstimatorError(f"{path}: no sidecar {own.name}; export the run again with `ftcollect export`")
+
+
 class Estimator:
     def __init__(self, path: str | Path, threads: int = 1) -> None:
         self.path = Path(path)
-        try:
-            self.meta: dict[str, Any] = json.loads(self.path.with_suffix(".json").read_text())
-        except OSError as exc:
-            raise EstimatorError(f"{self.path}: no sidecar {self.path.with_suffix('.json').name}; "
-                                 "export the run again with `ftcollect export`") from exc
+        self.meta: dict[str, Any] = read_sidecar(self.path)
         self.kind: str = self.meta["kind"]
         self.inputs: tuple[str, ...] = tuple(self.meta["inputs"])
         self.window: int = int(self.meta["window"])
