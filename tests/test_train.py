@@ -117,7 +117,7 @@ def test_a_release_with_another_input_schema_is_refused(mlp_run, release, tmp_pa
     result = CliRunner().invoke(main, ["evaluate", "--model", str(mlp_run), "--data", str(other),
                                        "--configs", "fsds_ik1", "--out", str(tmp_path / "eval")])
     assert result.exit_code == 1
-    assert "trained on frame format 1.0.0" in result.output and "Train or fine-tune" in result.output
+    assert "trained on frame format 1.0.0" in result.output and "Train a model on that release" in result.output
     with pytest.raises(CheckpointError):
         load_run(mlp_run).check_release(other)
     # a compatible release (same format, another version) evaluates
@@ -136,8 +136,16 @@ def test_a_release_with_another_input_schema_is_refused(mlp_run, release, tmp_pa
 def test_finetuning_on_another_class_beats_the_base_model_there(mlp_run, release, tmp_path):
     base = load_run(mlp_run)
     config = TrainConfig(base.config, epochs=30, batch_size=256, lr=1e-3, seed=0, device="cpu")
-    result = finetune(base, release, "fsds_ik2", config, tmp_path / "ft", base_share=0.2)
+    said: list[str] = []
+    result = finetune(base, release, "fsds_ik2", config, tmp_path / "ft", base_share=0.2, notify=said.append)
     tuned = load_run(result.run_dir)
+    # 20 % of the base run's training frames, said and recorded
+    mixed = tuned.meta["finetuned_from"]["mixed_in"]
+    assert mixed["frames"] == round(0.2 * mixed["of_frames"]) and mixed["of_frames"] == base.meta["frames"]["train"]
+    assert said == [f"mixed in {mixed['frames']:,} of the base run's {mixed['of_frames']:,} training frames (20%, "
+                    f"--base-share 0.2): {mixed['episodes'] - mixed['last_cut']} whole episode(s)"
+                    + (" and the first part of another" if mixed["last_cut"] else "")
+                    + f" of its {mixed['of_episodes']} (fsds_ik1)"]
     assert tuned.meta["finetuned_from"]["run"] == str(mlp_run)
     assert tuned.meta["frames"]["train"] > len(load(release, ("fsds_ik2",), "train"))  # base data mixed in
     np.testing.assert_allclose(tuned.normalization.x_mean, base.normalization.x_mean)
@@ -180,7 +188,7 @@ def test_finetuning_the_linear_baseline_moves_it_from_the_base_weights(release, 
     base_result = train(release, "fsds_ik1", TrainConfig(ModelConfig.of("linear"), device="cpu"), tmp_path / "base")
     base = load_run(base_result.run_dir)
     tuned = load_run(finetune(base, release, "fsds_ik2", TrainConfig(base.config, device="cpu"),
-                              tmp_path / "ft", base_share=0.2).run_dir)
+                              tmp_path / "ft", base_share=0.2, notify=lambda text: None).run_dir)
     scores, _, _ = evaluate([base, tuned], release, "fsds_ik2", "validation")
     assert (scores[2].rmse[:3] < scores[1].rmse[:3]).all(), [s.rmse for s in scores]
     assert tuned.meta["finetuned_from"]["run"] == str(base.path)
@@ -214,12 +222,12 @@ def test_exports_reproduce_the_in_process_model(kind, release, tmp_path):
         np.testing.assert_allclose(out, ref, atol=1e-5 * max(1.0, float(np.abs(ref).max())), rtol=0)
 
 
-def test_online_estimator_derives_the_training_inputs_from_raw_states(mlp_run, release):
+def test_online_estimator_derives_the_training_inputs_from_raw_states(mlp_run, release, tmp_path):
     """Raw q and currents, one tick at a time, give the model the q̇, q̈ the release holds."""
     from ftcollect.estimators import Estimator
     from ftcollect.train.export import export
 
-    path = export(load_run(mlp_run), "onnx")
+    path = export(load_run(mlp_run), "onnx", tmp_path / "estimator.onnx")
     estimator = Estimator(path, threads=1)
     episode = _split(release, "fsds_ik1", "test")
     episode = episode[episode["episode"] == episode["episode"].iloc[0]].iloc[:400]
@@ -271,7 +279,7 @@ def test_an_lstm_is_also_scored_as_it_runs_online_with_its_state_carried(release
     assert not np.allclose(carried[first], estimates[label][1][first], atol=1e-4)   # windows reset state
 
 
-def test_a_trained_estimator_drives_the_force_controller_without_the_sensor(mlp_run):
+def test_a_trained_estimator_drives_the_force_controller_without_the_sensor(mlp_run, tmp_path):
     """Sensorless admittance: the same controller, its wrench from the exported estimator."""
     from ftcollect.control.admittance import AdmittanceGains, ForceController
     from ftcollect.estimators import Estimator, EstimatorWrenchSource
@@ -280,7 +288,7 @@ def test_a_trained_estimator_drives_the_force_controller_without_the_sensor(mlp_
     from ftcollect.sim import GuidingHand, SimRobot
     from ftcollect.train.export import export
 
-    estimator = Estimator(export(load_run(mlp_run), "onnx"), threads=1)
+    estimator = Estimator(export(load_run(mlp_run), "onnx", tmp_path / "estimator.onnx"), threads=1)
     c = get_class(load_ik_classes(None), 1)
     model = RobotModel.load(c.scene("sphere50"))
     hand = GuidingHand()

@@ -373,6 +373,13 @@ def _epoch_printer(total: int):
     return show
 
 
+def _say(text: str) -> None:
+    click.echo(f"note: {text}", err=True)
+
+
+_verify_option = click.option("--no-verify", "no_verify", is_flag=True,
+                              help="Skip checking the files read against the release's checksums.")
+
 _train_options = [
     click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False),
                  help="Release directory (registry/NAME/VERSION)."),
@@ -384,7 +391,10 @@ _train_options = [
     click.option("--patience", type=click.IntRange(min=1), default=8, show_default=True,
                  help="Epochs without a better validation loss before stopping."),
     click.option("--device", type=click.Choice(["auto", "cpu", "cuda"]), default="auto", show_default=True),
-    click.option("--out", required=True, type=click.Path(file_okay=False), help="Run directory to write."),
+    click.option("--out", required=True, type=click.Path(), help="Run directory to write (new or empty)."),
+    click.option("--overwrite", is_flag=True,
+                 help="Replace the run already in --out (once the new one is complete)."),
+    _verify_option,
 ]
 
 
@@ -409,9 +419,10 @@ def _report(result) -> None:
 @click.option("--inputs", default="paper", show_default=True, help="Input set: paper, no-acceleration, current-only.")
 @click.option("--stride", type=click.IntRange(min=1), default=None,
               help="Draw 1/stride of the windows per epoch (default: 1 for the MLP, 10 for LSTM/CNN).")
-def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, kind, hidden, degree,
-              window, inputs, stride) -> None:
-    """Train an estimator on a release's training split, early-stopped on validation."""
+def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, overwrite, no_verify, kind,
+              hidden, degree, window, inputs, stride) -> None:
+    """Train an estimator on a release's training split, early-stopped on validation (or,
+    for a config without a validation split, on the end of each training episode)."""
     _torch()
     from ftcollect.train.models import ModelConfig
     from ftcollect.train.trainer import TrainConfig, train
@@ -425,7 +436,8 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
     stride = stride or (1 if kind in ("mlp", "linear") else 10)
     config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device, stride)
     click.echo(f"training {model.label} on {release} [{configs}]", err=True)
-    _report(train(release, configs, config, out, _epoch_printer(epochs)))
+    _report(train(release, configs, config, out, _epoch_printer(epochs), overwrite=overwrite,
+                  verify=not no_verify, notify=_say))
 
 
 @main.command("finetune")
@@ -433,10 +445,11 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
               help="Run directory of the base model.")
 @_options(*_train_options)
 @click.option("--base-share", type=click.FloatRange(0, 1), default=0.0, show_default=True,
-              help="Share of the base model's training data mixed into fine-tuning.")
-def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience, device, out,
-                 base_share) -> None:
-    """Fine-tune a base model on other configs (the paper's base + fine-tune strategy)."""
+              help="Share of the base model's training frames mixed into fine-tuning.")
+def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience, device, out, overwrite,
+                 no_verify, base_share) -> None:
+    """Fine-tune a base model on other configs (the paper's base + fine-tune strategy); the
+    release must be made as the base model's data was."""
     _torch()
     from ftcollect.train.checkpoint import load_run
     from ftcollect.train.trainer import TrainConfig, finetune
@@ -445,51 +458,69 @@ def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience,
     config = TrainConfig(run.config, run.meta["train"]["inputs"], epochs, batch_size, lr, seed, patience, device,
                          run.meta["train"].get("stride", 1))
     click.echo(f"fine-tuning {run.label} on {release} [{configs}]", err=True)
-    _report(finetune(run, release, configs, config, out, base_share, _epoch_printer(epochs)))
+    _report(finetune(run, release, configs, config, out, base_share, _epoch_printer(epochs),
+                     overwrite=overwrite, verify=not no_verify, notify=_say))
+
+
+EVALUATION_FILES = ("rmse.md", "rmse.csv", "estimate_vs_measured.png")
 
 
 @main.command("evaluate")
 @click.option("--model", "models", required=True, multiple=True, type=click.Path(exists=True, file_okay=False),
               help="Run directory; repeat for several models side by side.")
-@click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False))
-@click.option("--configs", required=True)
+@click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False),
+              help="Release directory (registry/NAME/VERSION) to score the models on.")
+@click.option("--configs", required=True, help="Comma-separated configs of the release, e.g. fsds_ik1,csds_ik1.")
 @click.option("--split", type=click.Choice(["train", "validation", "test"]), default="test", show_default=True)
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Directory for rmse.md, rmse.csv and the episode plot (default: the first model's run).")
-def evaluate_cmd(models, release, configs, split, out) -> None:
+@click.option("--overwrite", is_flag=True, help="Replace an earlier evaluation's files in --out.")
+@_verify_option
+def evaluate_cmd(models, release, configs, split, out, overwrite, no_verify) -> None:
     """Per-axis RMSE (Fx Fy Fz in N, Tx Ty Tz in Nm) of models on a split, paper Table I form."""
     _torch()
     from pathlib import Path
 
+    from ftcollect.progress import Progress
     from ftcollect.train.checkpoint import load_run
-    from ftcollect.train.evaluate import evaluate, markdown, plot_episode, write_csv
+    from ftcollect.train.evaluate import evaluate, markdown, plot_episode, work, write_csv
 
     runs = [load_run(m) for m in models]
-    scores, estimates, frames = evaluate(runs, release, configs, split)
+    dest = Path(out) if out else runs[0].path
+    there = [f for f in EVALUATION_FILES if (dest / f).exists()]
+    if there and not overwrite:
+        raise click.ClickException(f"{dest} holds an earlier evaluation ({', '.join(there)}); pass --overwrite "
+                                   "to replace it, or --out another directory")
+    with Progress(work(runs, release, configs, split) or None, "frames", f"evaluate {split}") as bar:
+        scores, estimates, frames = evaluate(runs, release, configs, split, verify=not no_verify,
+                                             progress=bar.update)
     table = markdown(scores)
     click.echo(table)
-    dest = Path(out) if out else runs[0].path
     dest.mkdir(parents=True, exist_ok=True)
     (dest / "rmse.md").write_text(table)
     write_csv(scores, dest / "rmse.csv")
-    plot_episode(frames, estimates, dest / "estimate_vs_measured.png",
-                 dt=runs[0].meta.get("signals", {}).get("period", 0.01))
-    click.echo(f"wrote {dest}/rmse.md, rmse.csv, estimate_vs_measured.png")
+    plot_episode(frames, estimates, dest / "estimate_vs_measured.png", dt=frames.period or 0.01)
+    click.echo(f"{len(runs)} model(s) on {len(frames):,} frames of {release} [{configs}] {split}; "
+               f"wrote {dest}/rmse.md, rmse.csv, estimate_vs_measured.png")
 
 
 @main.command("export")
-@click.option("--model", "run_dir", required=True, type=click.Path(exists=True, file_okay=False))
+@click.option("--model", "run_dir", required=True, type=click.Path(exists=True, file_okay=False),
+              help="Run directory to export (what train or finetune wrote).")
 @click.option("--format", "fmt", type=click.Choice(["torchscript", "onnx"]), default="onnx", show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
-              help="Artefact path (default: RUN_DIR/estimator.pt or .onnx); a .json sidecar goes beside it.")
-def export_cmd(run_dir: str, fmt: str, out: str | None) -> None:
+              help="Artefact path ending in .onnx or .pt (default: RUN_DIR/estimator.onnx or .pt); its sidecar "
+                   "goes beside it, named after it with .json appended.")
+@click.option("--overwrite", is_flag=True, help="Replace an artefact (and its sidecar) already there.")
+def export_cmd(run_dir: str, fmt: str, out: str | None, overwrite: bool) -> None:
     """A standalone estimator (normalization inside: raw inputs in, N and Nm out)."""
     _torch()
     from ftcollect.train.checkpoint import load_run
-    from ftcollect.train.export import export
+    from ftcollect.train.export import export, sidecar_path
 
-    path = export(load_run(run_dir), fmt, out)
-    click.echo(f"wrote {path} and {path.with_suffix('.json').name}; run it with ftcollect.estimators.Estimator")
+    path = export(load_run(run_dir), fmt, out, overwrite=overwrite)
+    click.echo(f"wrote {path} and {sidecar_path(path).name}; run it with ftcollect.estimators.Estimator")
+
 
 if __name__ == "__main__":
     main()
