@@ -3,8 +3,8 @@
 A registry is a directory of <name>/<version>/ releases. `verify` recomputes every file's
 sha256 against the manifest, checks each Parquet file's schema and row count; `publish`
 copies a release into another registry and verifies the copy before it becomes visible.
-`read_verified` reads one file of a release and checks its sha256 on the way (what the
-training commands do with each file they read).
+`read_verified` maps one file of a release and checks its sha256 while the caller parses
+it (what the training commands do with each file they read).
 """
 
 from __future__ import annotations
@@ -13,6 +13,8 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Callable
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -43,10 +45,14 @@ def read_manifest(release: str | Path) -> dict:
         raise ReleaseError(f"{path} is not valid JSON: {exc}") from exc
 
 
-def read_verified(release: str | Path, rel: str, manifest: dict | None = None) -> bytes:
-    """The bytes of the file `rel` (a path inside the release, as the manifest lists it),
-    refused with a ReleaseError naming it when it is missing, unlisted, or its sha256
-    differs from the manifest's. One read of the file: the caller parses these bytes."""
+def read_verified(release: str | Path, rel: str, manifest: dict | None = None,
+                  hasher: Executor | None = None) -> tuple[pa.Buffer, Callable[[], None]]:
+    """The file `rel` of a release (a path inside it, as the manifest lists it) mapped into
+    memory, and `check()`, which raises a ReleaseError naming the file when its sha256
+    differs from the manifest's. The sha256 is computed in `hasher` (a thread: hashlib
+    releases the GIL) while the caller parses the buffer, or at once without one; call
+    `check()` before using anything read from it. A file missing or not in the manifest
+    is refused at once."""
     root = Path(release)
     m = manifest if manifest is not None else read_manifest(root)
     expected = m.get("files", {}).get(rel)
@@ -56,12 +62,20 @@ def read_verified(release: str | Path, rel: str, manifest: dict | None = None) -
         raise ReleaseError(f"{root / rel} is not in {root}/manifest.json, so its checksum cannot be "
                            f"checked; {what_to_do}")
     try:
-        data = (root / rel).read_bytes()
+        buffer = pa.memory_map(str(root / rel)).read_buffer()
     except OSError as exc:
-        raise ReleaseError(f"{root / rel} cannot be read ({exc.strerror}); {what_to_do}") from exc
-    if hashlib.sha256(data).hexdigest() != expected:
-        raise ReleaseError(f"{root / rel} is damaged: its sha256 differs from the manifest's; {what_to_do}")
-    return data
+        raise ReleaseError(f"{root / rel} cannot be read ({exc}); {what_to_do}") from exc
+
+    def digest() -> str:
+        return hashlib.sha256(memoryview(buffer)).hexdigest()
+
+    future = hasher.submit(digest) if hasher is not None else None
+    actual = digest() if future is None else None
+
+    def check() -> None:
+        if (future.result() if future is not None else actual) != expected:
+            raise ReleaseError(f"{root / rel} is damaged: its sha256 differs from the manifest's; {what_to_do}")
+    return buffer, check
 
 
 def list_releases(registry: str | Path) -> list[ReleaseInfo]:

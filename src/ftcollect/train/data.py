@@ -9,6 +9,8 @@ file's checksum is checked against the manifest as it is read (`verify=False` sk
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -150,8 +152,8 @@ def load(release: str | Path, configs: tuple[str, ...], split: str,
          inputs: tuple[str, ...] = INPUT_SETS["paper"], *, verify: bool = True) -> Frames:
     """One split of one or more configs as contiguous float32 arrays, episodes kept whole.
 
-    With `verify` (the default) each file's sha256 is checked against the manifest as it
-    is read, and a damaged file is refused (ReleaseError) before any of it is used. The
+    With `verify` (the default) each file's sha256 is checked against the manifest while it
+    is parsed, and a damaged file is refused (ReleaseError) before any of it is used. The
     frame period is measured from the time column; configs with different periods are
     refused, since one model cannot take both."""
     root = Path(release)
@@ -162,42 +164,53 @@ def load(release: str | Path, configs: tuple[str, ...], split: str,
     starts: list[int] = [0]
     episodes: list[str] = []
     periods: dict[str, float] = {}
-    for config in configs:
-        if config not in manifest.get("frames", {}):
-            have = ", ".join(sorted(manifest.get("frames", {}))) or "none"
-            raise DataError(f"{root} has no config {config!r}; it has: {have}")
-        files = sorted((root / "data" / config).glob(f"{split}-*.parquet"))
-        if split not in manifest["frames"][config] or not files:
-            have = ", ".join(splits_of(root, config, manifest)) or "none"
-            raise DataError(f"{root} config {config} has no {split!r} split; it has: {have} "
-                            "(a config needs 3 or more episodes for all three splits)")
-        for f in files:
-            columns = ["episode", "time", *inputs, *TARGET]
-            source: pa.BufferReader | Path = f
-            if verify:
-                source = pa.BufferReader(read_verified(root, f.relative_to(root).as_posix(), manifest))
-            try:
-                table = pq.read_table(source, columns=columns)
-            except (pa.ArrowInvalid, OSError) as exc:
-                raise DataError(f"{f} is not readable as Parquet ({exc}); verify the release "
-                                "(ftcollect datasets verify) or convert again") from exc
-            except KeyError as exc:
-                raise DataError(f"{f} lacks column {exc}; verify the release "
-                                "(ftcollect datasets verify) or convert again") from exc
-            ep = table.column("episode").combine_chunks()
-            # episodes are written contiguously; find where each begins
-            change = np.flatnonzero(pc.not_equal(ep[1:], ep[:-1]).to_numpy(zero_copy_only=False)) + 1
-            period = _period(table.column("time").to_numpy(), change)
-            if period is not None:
-                periods.setdefault(config, period)
-            base = starts[-1]
-            for c in change:
-                starts.append(base + int(c))
-            starts.append(base + len(table))
-            bounds = [0, *change.tolist()]
-            episodes.extend(f"{config}/{ep[int(b)].as_py()}" for b in bounds if len(table))
-            xs.append(np.column_stack([table.column(c).to_numpy() for c in inputs]).astype(np.float32))
-            ys.append(np.column_stack([table.column(c).to_numpy() for c in TARGET]).astype(np.float32))
+    checks: list[Callable[[], None]] = []
+    with ThreadPoolExecutor(max_workers=1) as hasher:      # each file's sha256 while it is parsed
+        for config in configs:
+            if config not in manifest.get("frames", {}):
+                have = ", ".join(sorted(manifest.get("frames", {}))) or "none"
+                raise DataError(f"{root} has no config {config!r}; it has: {have}")
+            files = sorted((root / "data" / config).glob(f"{split}-*.parquet"))
+            if split not in manifest["frames"][config] or not files:
+                have = ", ".join(splits_of(root, config, manifest)) or "none"
+                raise DataError(f"{root} config {config} has no {split!r} split; it has: {have} "
+                                "(a config needs 3 or more episodes for all three splits)")
+            for f in files:
+                columns = ["episode", "time", *inputs, *TARGET]
+                source: pa.BufferReader | Path = f
+                if verify:
+                    buffer, check = read_verified(root, f.relative_to(root).as_posix(), manifest, hasher)
+                    checks.append(check)
+                    source = pa.BufferReader(buffer)
+                try:
+                    table = pq.read_table(source, columns=columns)
+                except (pa.ArrowInvalid, OSError, KeyError) as exc:
+                    for check in checks:          # a damaged file is named as damaged
+                        check()
+                    raise DataError(f"{f} is not readable as Parquet with the columns {columns} ({exc}); "
+                                    "verify the release (ftcollect datasets verify) or convert again") from exc
+                try:
+                    ep = table.column("episode").combine_chunks()
+                    # episodes are written contiguously; find where each begins
+                    change = np.flatnonzero(pc.not_equal(ep[1:], ep[:-1]).to_numpy(zero_copy_only=False)) + 1
+                    period = _period(table.column("time").to_numpy(), change)
+                    if period is not None:
+                        periods.setdefault(config, period)
+                    base = starts[-1]
+                    for c in change:
+                        starts.append(base + int(c))
+                    starts.append(base + len(table))
+                    bounds = [0, *change.tolist()]
+                    episodes.extend(f"{config}/{ep[int(b)].as_py()}" for b in bounds if len(table))
+                    with np.errstate(over="ignore", invalid="ignore"):   # beyond float32: inf, refused below
+                        xs.append(np.column_stack([table.column(c).to_numpy() for c in inputs]).astype(np.float32))
+                        ys.append(np.column_stack([table.column(c).to_numpy() for c in TARGET]).astype(np.float32))
+                except Exception:
+                    for check in checks:          # what a damaged file breaks, named as damaged
+                        check()
+                    raise
+        for check in checks:                      # before anything read is used
+            check()
     distinct = sorted(set(round(p, 9) for p in periods.values()))
     if len(distinct) > 1 and not same_period(distinct[0], distinct[-1]):
         listed = ", ".join(f"{c} {p * 1e3:g} ms" for c, p in periods.items())
