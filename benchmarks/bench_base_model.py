@@ -55,7 +55,7 @@ def main() -> None:
             config = TrainConfig(model_config, epochs=args.epochs, batch_size=1024,
                                  patience=args.patience, seed=0, device="cpu")
             t0 = time.perf_counter()
-            result = train(release, "fsds_ik1", config, out / "runs" / f"s{seed}_{kind}")
+            result = train(release, "fsds_ik1", config, out / "runs" / f"s{seed}_{kind}", overwrite=True)
             seconds = time.perf_counter() - t0
             scores, _, _ = evaluate([load_run(result.run_dir)], release, "fsds_ik1", "test")
             mean, model = np.asarray(scores[0].rmse), np.asarray(scores[1].rmse)

@@ -78,11 +78,11 @@ def main() -> None:
                               patience=args.patience, seed=0, stride=1 if frame else 10)
             run_dir = out / "runs" / configs.replace(",", "+") / f"{kind}{hidden}"
             t0 = time.perf_counter()
-            result = train(release, configs, cfg, run_dir)
+            result = train(release, configs, cfg, run_dir, overwrite=True)     # a re-run retrains
             wall = time.perf_counter() - t0
             run = load_run(run_dir)
             runs.append(run)
-            ms = latency_ms(export(run, "onnx"))
+            ms = latency_ms(export(run, "onnx", overwrite=True))
             how = "closed form" if result.sweep else f"{len(result.curve)} epochs"
             rows.append(f"| {model.label} | {wall:.0f} s ({how}) | {ms:.3f} ms |")
             report.print(f"{configs}: {model.label} trained in {wall:.0f} s, {ms:.3f} ms per estimate", flush=True)
