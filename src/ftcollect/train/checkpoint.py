@@ -48,7 +48,7 @@ def describe_filter(d: dict) -> str:
     """'causal 3rd-order Butterworth at 10 Hz' from DerivativeFilter.as_dict()."""
     order = int(d.get("order", 3))
     nth = {1: "1st", 2: "2nd", 3: "3rd"}.get(order, f"{order}th")
-    return f"{'causal' if d.get('causal', True) else 'zero-phase'} {nth}-order Butterworth at {d.get('cutoff', '?'):g} Hz"
+    return f"{'causal' if d.get('causal', True) else 'zero-phase'} {nth}-order Butterworth at {float(d.get('cutoff', 0)):g} Hz"
 
 
 def _period(p: float) -> str:
