@@ -73,14 +73,17 @@ def lab(tmp_path_factory) -> dict[str, Path]:
     collect_fsds(FsdsConfig(ik_class=1, frames=3000, episode_frames=1000, seed=3, control_period=0.008),
                  fast_logs, sim_backend, workers=2)
     reg = root / "reg"
-    LAB["sim"] = convert([logs], "sim", "1.0.0", reg).path
+    said: list[str] = []          # convert's warnings: fsds_ik2's one episode, on purpose
+    LAB["sim"] = convert([logs], "sim", "1.0.0", reg, warn=said.append).path
     zero_phase = ConvertOptions(derivative=DerivativeFilter(cutoff=3.0, causal=False))
-    LAB["zp"] = convert([logs], "zp", "1.0.0", reg, zero_phase).path
-    LAB["fast"] = convert([fast_logs, *sorted(logs.glob("fsds_ik2_*.mcap"))], "fast", "1.0.0", reg).path
+    LAB["zp"] = convert([logs], "zp", "1.0.0", reg, zero_phase, warn=said.append).path
+    LAB["fast"] = convert([fast_logs, *sorted(logs.glob("fsds_ik2_*.mcap"))], "fast", "1.0.0", reg,
+                          warn=said.append).path
+    assert said and all("fsds_ik2 has 1 episode" in w for w in said), said
     _bag(root / "other_robot")
     (root / "mapping.toml").write_text(MAPPING)
     LAB["bag"] = convert([root / "other_robot"], "bag", "1.0.0", reg,
-                         mapping=TopicMapping.load(root / "mapping.toml")).path
+                         mapping=TopicMapping.load(root / "mapping.toml"), warn=said.append).path
     linear = TrainConfig(ModelConfig.of("linear"), device="cpu")
     LAB["run"] = train(LAB["sim"], "fsds_ik1", linear, root / "runs" / "linear").run_dir
     LAB["zp_run"] = train(LAB["zp"], "fsds_ik1", linear, root / "runs" / "linear_zp").run_dir
