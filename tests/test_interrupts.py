@@ -171,3 +171,53 @@ def test_sigkill_loses_at_most_the_unfinished_chunk_of_each_open_log(tmp_path, w
             continue
         r = recover(p, tmp_path / (p.name + ".recovered.mcap"))
         assert len(read_log(r.output).topics["/joint_states"].time) > 0
+
+
+@pytest.fixture(scope="module")
+def many_logs(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("many") / "logs"
+    subprocess.run([EXE, "fsds", "--ik-class", "1", "--duration", "6m", "--episode", "20s", "--workers", "2",
+                    "--out", str(out)], check=True, capture_output=True)
+    return out
+
+
+def _interrupt_when(args: list[str], ready, sig: signal.Signals) -> tuple[int, str]:
+    """Run `ftcollect ARGS`, send `sig` once ready(output so far) holds."""
+    lines: list[str] = []
+    with subprocess.Popen([EXE, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          start_new_session=True) as proc:
+        def read() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                lines.append(line)
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < deadline and not ready("".join(lines)):
+            time.sleep(0.01)
+        assert proc.poll() is None, "".join(lines)
+        os.killpg(proc.pid, sig)
+        rc = proc.wait(timeout=60)
+        reader.join(timeout=10)
+    return rc, "".join(lines)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_an_interrupted_convert_or_train_leaves_nothing_half_written(tmp_path, many_logs, sig):
+    reg = tmp_path / "reg"
+    rc, text = _interrupt_when(["convert", str(many_logs), "--name", "x", "--version", "1.0.0", "--out", str(reg)],
+                               lambda out: "convert: " in out or reg.exists() and any(reg.rglob("*.parquet")), sig)
+    assert "Traceback" not in text and rc == 128 + sig, (rc, text)
+    assert f"convert interrupted by {sig.name}" in text
+    assert not (reg / "x" / "1.0.0").exists() and not [p for p in reg.rglob("*") if p.is_file()], text
+
+    done = subprocess.run([EXE, "convert", str(many_logs), "--name", "x", "--version", "1.0.0", "--out", str(reg)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    run = tmp_path / "runs" / "mlp"
+    rc, text = _interrupt_when(["train", "--data", str(reg / "x" / "1.0.0"), "--configs", "fsds_ik1", "--model", "mlp",
+                                "--hidden", "64", "--epochs", "200", "--patience", "200", "--batch-size", "64",
+                                "--out", str(run)], lambda out: "epoch   2/" in out, sig)
+    assert "Traceback" not in text and rc == 128 + sig, (rc, text)
+    assert f"train interrupted by {sig.name}" in text
+    assert not run.exists() and not list(run.parent.glob(".*")), list(run.parent.iterdir())

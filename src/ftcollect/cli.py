@@ -12,13 +12,33 @@ from ftcollect.errors import FtcollectError
 
 
 class _Group(click.Group):
-    """Turns every FtcollectError into a one-line message and exit status 1."""
+    """Turns every FtcollectError into a one-line message and exit status 1, and Ctrl-C or
+    SIGTERM into one line and exit status 130 or 143: the command's own clean-up runs (a
+    release, a run or an export is written into a temporary place and renamed when whole,
+    so nothing half-written is left). The recipes stop their episodes under control
+    instead (collect/interrupt.py)."""
 
     def invoke(self, ctx: click.Context):
+        import signal
+        import threading
+
+        def terminate(signum, frame):
+            raise KeyboardInterrupt("SIGTERM")
+
+        main_thread = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, terminate) if main_thread else None
         try:
             return super().invoke(ctx)
         except FtcollectError as exc:
             raise click.ClickException(str(exc)) from exc
+        except KeyboardInterrupt as exc:
+            name = "SIGTERM" if exc.args == ("SIGTERM",) else "SIGINT"
+            click.echo(f"\n{ctx.invoked_subcommand or 'ftcollect'} interrupted by {name}: stopped, nothing "
+                       "half-written left (what it writes appears only once whole)", err=True)
+            ctx.exit(143 if name == "SIGTERM" else 130)
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGTERM, previous)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})

@@ -524,10 +524,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         few = _few_episodes(config, eps, split_of[config], options.split)
         if few:
             note(few)
+    # the plots render in a thread while the Parquet files are written (Arrow releases
+    # the GIL); the figures use matplotlib's object API, no shared pyplot state
+    plotter = ThreadPoolExecutor(max_workers=1)
     try:
-        # the plots render in a thread while the Parquet files are written (Arrow releases
-        # the GIL); the figures use matplotlib's object API, no shared pyplot state
-        plotter = ThreadPoolExecutor(max_workers=1)
         plotting = plotter.submit(_plots, tmp, by_config)
         for config, eps in sorted(by_config.items()):
             members[config] = {s: sorted(e for e, sp in split_of[config].items() if sp == s) for s in SPLITS}
@@ -565,6 +565,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         os.rename(tmp, final)
     except BaseException:
+        plotter.shutdown(cancel_futures=True)     # the plots stop writing into tmp first
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     salvaged = {e.source["file"]: e.source["salvaged"] for e in sorted(episodes, key=lambda e: e.id)
