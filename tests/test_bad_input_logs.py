@@ -300,7 +300,7 @@ CASES = [
          r"still named \.active.*converted all its 1,000 frames", 0, put("log"), creates=RELEASE,
          check=lambda d, out: manifest_salvaged("all")(d, out)),
     Case("convert-active-cut-in-first-chunk", ("convert", "{d}", *REG), r"no episode to convert: every input was "
-         r"left out .*cut before its first chunk was complete.*it holds no frame", 1, put("log", cut="first_chunk"),
+         r"left out .*cut before its first chunk .*it holds no frame", 1, put("log", cut="first_chunk"),
          check=no_release),
     Case("convert-recovered-log-beside-its-active", ("convert", "{d}", *REG),
          rf"{NAME}\.mcap and .*{ACTIVE} are one episode \({NAME}\): {NAME}\.mcap is the recovered log of {ACTIVE}; "

@@ -38,6 +38,7 @@ class Instant:
     delay: float
     sig: signal.Signals
     group: bool = True
+    again: bool = False          # a second signal right after the first (to the parent)
 
     def __str__(self) -> str:
         return f"{self.sig.name}-{self.what}{self.nth}+{self.delay}s-{'group' if self.group else 'parent'}"
@@ -57,9 +58,16 @@ INSTANTS = [
 ]
 
 
-def _start(out: Path, workers: int) -> subprocess.Popen:
-    return subprocess.Popen([EXE, *RUN, "--workers", str(workers), "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+def _default_sigint() -> None:
+    # a run started ignoring SIGINT (a background job of a script) keeps ignoring it, as it
+    # should; the tests' own runs take it as a terminal's foreground would
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _start(out: Path, workers: int, run: list[str] = RUN) -> subprocess.Popen:
+    return subprocess.Popen([EXE, *run, "--workers", str(workers), "--out", str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)
 
 
 def _signal_at(proc: subprocess.Popen, out: Path, at: Instant, lines: list[str]) -> bool:
@@ -69,6 +77,8 @@ def _signal_at(proc: subprocess.Popen, out: Path, at: Instant, lines: list[str])
     while time.monotonic() < deadline and proc.poll() is None:
         if at.what == "header":
             found = len(lines)
+        elif at.what == "grown":     # an open log with at least `nth` bytes on disk: a full chunk
+            found = at.nth if any(p.stat().st_size >= at.nth for p in out.glob("*.mcap.active")) else 0
         else:
             pattern = "*.mcap.active" if at.what == "active" else "*.mcap"
             seen.update(p.name for p in out.glob(pattern)) if out.exists() else None
@@ -79,15 +89,18 @@ def _signal_at(proc: subprocess.Popen, out: Path, at: Instant, lines: list[str])
                 os.killpg(proc.pid, at.sig)
             else:
                 os.kill(proc.pid, at.sig)
+            if at.again:
+                time.sleep(0.001)
+                os.kill(proc.pid, at.sig)
             return True
         time.sleep(0.002)
     return False
 
 
-def _run(out: Path, workers: int, at: Instant) -> tuple[int, str, bool]:
+def _run(out: Path, workers: int, at: Instant, run: list[str] = RUN) -> tuple[int, str, bool]:
     """Run fsds, send the signal at the instant: (exit status, output, whether it was sent)."""
     lines: list[str] = []
-    with _start(out, workers) as proc:
+    with _start(out, workers, run) as proc:
         def read() -> None:
             assert proc.stdout is not None
             for line in proc.stdout:
@@ -155,8 +168,9 @@ def _whole_records(path: Path) -> tuple[int, bool]:
 @pytest.mark.parametrize("workers", [1, 2])
 def test_sigkill_loses_at_most_the_unfinished_chunk_of_each_open_log(tmp_path, workers):
     out = tmp_path / "logs"
-    # into the third episode: past at least one full chunk of the open logs
-    _, text, sent = _run(out, workers, Instant("final", 2, 0.3, signal.SIGKILL))
+    # once an open log has a full chunk on disk (episodes of 60 s: it is still open)
+    _, text, sent = _run(out, workers, Instant("grown", 200_000, 0.0, signal.SIGKILL),
+                         ["fsds", "--ik-class", "1", "--duration", "10m", "--episode", "60s"])
     assert sent, text
     open_logs = sorted(out.glob("*.mcap.active"))
     assert 1 <= len(open_logs) <= workers, open_logs
@@ -185,7 +199,7 @@ def _interrupt_when(args: list[str], ready, sig: signal.Signals) -> tuple[int, s
     """Run `ftcollect ARGS`, send `sig` once ready(output so far) holds."""
     lines: list[str] = []
     with subprocess.Popen([EXE, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          start_new_session=True) as proc:
+                          start_new_session=True, preexec_fn=_default_sigint) as proc:
         def read() -> None:
             assert proc.stdout is not None
             for line in proc.stdout:
@@ -205,8 +219,9 @@ def _interrupt_when(args: list[str], ready, sig: signal.Signals) -> tuple[int, s
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_an_interrupted_convert_or_train_leaves_nothing_half_written(tmp_path, many_logs, sig):
     reg = tmp_path / "reg"
+    # while it writes the release (into a hidden temporary directory)
     rc, text = _interrupt_when(["convert", str(many_logs), "--name", "x", "--version", "1.0.0", "--out", str(reg)],
-                               lambda out: "convert: " in out or reg.exists() and any(reg.rglob("*.parquet")), sig)
+                               lambda out: reg.exists() and any(p.is_file() for p in reg.rglob("*")), sig)
     assert "Traceback" not in text and rc == 128 + sig, (rc, text)
     assert f"convert interrupted by {sig.name}" in text
     assert not (reg / "x" / "1.0.0").exists() and not [p for p in reg.rglob("*") if p.is_file()], text
@@ -221,3 +236,51 @@ def test_an_interrupted_convert_or_train_leaves_nothing_half_written(tmp_path, m
     assert "Traceback" not in text and rc == 128 + sig, (rc, text)
     assert f"train interrupted by {sig.name}" in text
     assert not run.exists() and not list(run.parent.glob(".*")), list(run.parent.iterdir())
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_second_signal_stops_at_once_leaving_what_a_sigkill_would(tmp_path, workers):
+    out = tmp_path / "logs"
+    rc, text, sent = _run(out, workers, Instant("grown", 200_000, 0.0, signal.SIGINT, again=True),
+                          ["fsds", "--ik-class", "1", "--duration", "10m", "--episode", "60s"])
+    assert sent and rc == 130, (rc, text)
+    assert "Traceback" not in text and "SIGINT again: stopped now" in text, text
+    for p in out.glob("*.mcap.active"):          # salvageable, as after a SIGKILL
+        try:
+            recover(p, tmp_path / (p.name + ".recovered.mcap"))
+        except FtcollectError as exc:
+            assert "no frame" in str(exc)
+
+
+def _episode_1_fails(config, spec, out_dir, backend):
+    """fsds, except that episode 1 fails as a bug would."""
+    from ftcollect.collect.fsds import run_episode
+
+    if spec.index == 1:
+        time.sleep(0.3)                          # episode 0 is recording meanwhile
+        raise ArithmeticError("a bug in episode 1")
+    return run_episode(config, spec, out_dir, backend)
+
+
+def test_an_error_in_one_worker_stops_the_others_under_control_and_is_raised(tmp_path):
+    from ftcollect.collect.fsds import FsdsConfig
+    from ftcollect.collect.pool import collect
+    from ftcollect.sim.backend import sim_backend
+
+    def too_long(signum, frame):
+        raise AssertionError("the run hung after the error")
+    previous = signal.signal(signal.SIGALRM, too_long)
+    signal.alarm(120)
+    try:
+        with pytest.raises(ArithmeticError, match="a bug in episode 1"):
+            collect(_episode_1_fails, "fsds", FsdsConfig(ik_class=1, frames=60_000, episode_frames=6000), tmp_path,
+                    sim_backend, workers=2)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert not list(tmp_path.glob("*.active"))
+    logs = sorted(tmp_path.glob("*.mcap"))
+    assert len(logs) <= 2 and "e0001" not in " ".join(p.name for p in logs)
+    for p in logs:                               # whole, their end event saying why they ended
+        _, end = read_log(p).events[-1]
+        assert end["event"] == "fsds_end" and end["stop"] in (None, "interrupted"), end

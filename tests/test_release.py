@@ -203,7 +203,7 @@ def test_bad_inputs_say_what_to_do(tmp_path, logs):
     tiny = tmp_path / "tiny.mcap.active"
     tiny.write_bytes(sorted(logs.glob("*.mcap"))[0].read_bytes()[:5000])    # before any chunk ended
     said: list[str] = []
-    with pytest.raises(ReleaseError, match="no episode to convert.*cut before its first chunk was complete"):
+    with pytest.raises(ReleaseError, match="no episode to convert.*cut before its first chunk"):
         convert([tiny], "x", "1.0.0", tmp_path / "reg0", warn=said.append)
     assert len(said) == 1 and "it holds no frame, so it is left out" in said[0]
     with pytest.raises(ReleaseError, match="semantic"):

@@ -152,8 +152,14 @@ def _interruptible(command):
     def run(*args, **kwargs):
         from ftcollect.collect.interrupt import handle_signals
 
+        from ftcollect.collect.interrupt import EXIT_STATUS, requested
+
         with handle_signals():
-            return command(*args, **kwargs)
+            command(*args, **kwargs)
+            late = requested()
+        if late:                            # it came as the run ended: all was written
+            click.echo(f"{late} arrived as the run ended: everything above was written", err=True)
+            raise SystemExit(EXIT_STATUS.get(late, 1))
     return run
 
 
@@ -222,8 +228,8 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
     counts = [k for k in dict.fromkeys(k for e in episodes for k in e.counts)]
     extra = "".join(f", {_COUNT_WORDS.get(k, k.replace('_', ' '))} {summary.count(k)}" for k in counts)
     click.echo(f"episodes {len(summary.written)}, frames {summary.frames}, "
-               f"segments {sum(e.segments for e in episodes)}, plan failures "
-               f"{sum(e.plan_failures for e in episodes)}{extra}; {summary.frames * period:.1f} s of "
+               f"segments {sum(e.segments for e in summary.written)}, plan failures "
+               f"{sum(e.plan_failures for e in summary.written)}{extra}; {summary.frames * period:.1f} s of "
                f"robot time in {wall:.1f} s = {summary.frames * period / wall:.0f}x real time")
     for e in episodes:
         if e.stop_reason and e.written:

@@ -50,8 +50,10 @@ class Progress:
 
     def set(self, done: int) -> None:
         """Done so far (absolute), for a counter polled from elsewhere."""
-        if done > self.n:
-            self.update(done - self.n)
+        with self._lock:
+            more = done - self.n
+        if more > 0:
+            self.update(more)
 
     def _line(self) -> None:
         now = time.monotonic()

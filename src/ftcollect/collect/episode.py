@@ -162,7 +162,14 @@ class Episode:
         stopped = kind is not None and issubclass(kind, STOPS)
         try:
             self.frames = self.loop.frames
-            self.stop = "interrupted" if interrupted else (str(exc) if stopped else None) or self.loop.stop
+            if interrupted:
+                self.stop = "interrupted"
+            elif stopped:
+                self.stop = str(exc) or self.loop.stop
+            elif kind is not None:          # a bug: the log says so, and the error goes on up
+                self.stop = f"error: {kind.__name__}: {exc}"
+            else:
+                self.stop = self.loop.stop
             self.operator.hands_off()
             if interrupted and self.frames == 0:
                 self.written = False

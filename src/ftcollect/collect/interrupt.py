@@ -7,7 +7,9 @@ setpoint, the log gets RECIPE_end with stop "interrupted" and is closed whole an
 and an episode that has recorded no frame yet leaves no file. An episode not yet begun is
 not begun. Worker processes install the same handler, so a signal sent to the process
 group (Ctrl-C in a terminal) or only to the parent (which passes it on: `forward`) stops
-every open episode the same way.
+every open episode the same way. A second signal to the run's own process stops it at once
+(`os._exit`, after killing the workers): the open logs then stay NAME.mcap.active with
+every full chunk, as after a SIGKILL.
 
 A signal arriving while the handler is not installed has Python's default effect.
 """
@@ -16,8 +18,9 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from types import FrameType
 
@@ -27,6 +30,8 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 EXIT_STATUS = {"SIGINT": 130, "SIGTERM": 143}       # 128 + the signal's number, as a shell reports it
 
 _requested: str | None = None                         # the name of the first signal received
+_escalate = False                                     # a second signal aborts (the run's own process)
+_on_abort: list[Callable[[], None]] = []              # what an abort does first (kill the workers)
 
 
 def requested() -> str | None:
@@ -44,14 +49,35 @@ def _record(signum: int, frame: FrameType | None) -> None:
     global _requested
     if _requested is None:
         _requested = signal.Signals(signum).name
+        return
+    if not _escalate:
+        return                  # a worker: the parent passes signals on more than once
+    # a second signal: the user wants out now. The open logs stay NAME.mcap.active with
+    # every full chunk on disk (each is flushed when full), for recover or convert
+    for abort in _on_abort:
+        abort()
+    sys.stderr.write(f"\n{signal.Signals(signum).name} again: stopped now; the open logs stay NAME.mcap.active "
+                     "with their full chunks (`ftcollect recover` or `convert` salvages them)\n")
+    sys.stderr.flush()
+    os._exit(128 + signum)
 
 
-def install() -> None:
-    """Record SIGINT and SIGTERM from now on (a worker process's initializer calls this)."""
-    global _requested
-    _requested = None
+def install(*, escalate: bool) -> None:
+    """Record SIGINT and SIGTERM from now on; `escalate`: a second one aborts at once (the
+    process that runs the run; a worker's initializer passes False). A signal this process
+    was started ignoring (SIG_IGN, e.g. SIGINT of a background job) stays ignored."""
+    global _escalate
+    _escalate = escalate
     for s in SIGNALS:
-        signal.signal(s, _record)
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            signal.signal(s, _record)
+
+
+def on_abort(hook: Callable[[], None] | None) -> None:
+    """What an abort (a second signal) does before the process exits; None: nothing."""
+    _on_abort.clear()
+    if hook is not None:
+        _on_abort.append(hook)
 
 
 @contextmanager
@@ -60,27 +86,27 @@ def handle_signals() -> Iterator[None]:
     Nested use keeps the outer one's state; off the main thread (where Python cannot set
     handlers) it does nothing."""
     global _requested
-    if signal.getsignal(signal.SIGINT) is _record or threading.current_thread() is not threading.main_thread():
+    if _record in (signal.getsignal(s) for s in SIGNALS) or threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = {s: signal.getsignal(s) for s in SIGNALS}
-    install()
+    _requested = None
+    install(escalate=True)
     try:
         yield
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
         _requested = None
+        on_abort(None)
 
 
-def forward(pids: Iterable[int | None]) -> None:
-    """Pass the recorded signal on to worker processes (it may have reached this one only)."""
-    if _requested is None:
-        return
+def forward(pids: Iterable[int | None], sig: signal.Signals) -> None:
+    """Pass a stop request on to worker processes (a signal may have reached this one only)."""
     for pid in pids:
         if pid is None:
             continue
         try:
-            os.kill(pid, signal.Signals[_requested])
+            os.kill(pid, sig)
         except ProcessLookupError:
             pass                    # already gone

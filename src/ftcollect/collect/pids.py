@@ -41,7 +41,7 @@ from ftcollect.collect.phases.insertion import CONTROLLED, Trial, insert, lower,
 from ftcollect.collect.phases.moves import approach, hold_still, move
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import AdmittanceGains, ForceController
-from ftcollect.errors import IKError, RecipeError
+from ftcollect.errors import IKError, Interrupted, RecipeError
 from ftcollect.planners import IKClass, get_class, load_ik_classes
 from ftcollect.robot import Backend
 from ftcollect.robots.scene import Hole, ToolName
@@ -141,7 +141,11 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
             # the pin's end 0.5 mm inside the bore is past the lead-in
             trial = Trial(rim=float(hole.pos[2]), into_bore=float(hole.pos[2]) - hole.chamfer - 0.0005,
                           rotation=rot, p=p_start)
-            insert(ep, fc, trial, config)
+            try:
+                insert(ep, fc, trial, config)
+            except Interrupted:
+                ep.counts["unfinished"] += 1               # Ctrl-C mid-trial
+                raise
             if trial.outcome is None:                       # the episode ended mid-trial
                 ep.counts["unfinished"] += 1
                 break

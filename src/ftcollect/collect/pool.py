@@ -9,6 +9,7 @@ bytes with any number of workers.
 from __future__ import annotations
 
 import multiprocessing as mp
+import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -97,36 +98,51 @@ def collect(run_episode: RunEpisode[C], recipe: str, config: C, out_dir: str | P
             finally:
                 tick_loop.recorded = None
         else:
-            pool = _pool_context().Pool(workers, initializer=_init_worker, initargs=(counter,))
-            try:
-                pending = pool.imap(_run_job, jobs)
-                forwarded = False
-                while True:
-                    try:
-                        r = pending.next(timeout=0.2)
-                    except mp.TimeoutError:
-                        r = None
-                    except StopIteration:
-                        break
-                    if r is not None:
-                        results.append(r)
-                    if interrupt.requested() and not forwarded:
-                        # the signal may have reached this process only: the workers end
-                        # their open episodes and begin no other
-                        interrupt.forward(p.pid for p in getattr(pool, "_pool", ()))
-                        forwarded = True
-                pool.close()                 # every job is done: the workers exit
-                pool.join()
-            finally:
-                # an error in an episode: stop the others now. The workers record SIGTERM
-                # (Pool.terminate's signal) as a stop request, so they are killed instead
-                for p in getattr(pool, "_pool", ()):
-                    if p.exitcode is None:
-                        p.kill()
-                pool.terminate()
+            _run_pool(jobs, workers, counter, results)
         stopped_by = interrupt.requested()
     return RunSummary(episodes=results, wall_s=time.perf_counter() - begin, control_period=config.control_period,
                       interrupted=stopped_by, planned=len(specs))
+
+
+def _run_pool(jobs: list, workers: int, counter: Any, results: list[EpisodeResult]) -> None:
+    """The jobs in a pool of forked workers, results in order. A stop request (a signal to
+    this process, or an error in an episode) is passed on to the workers every turn: their
+    open episodes end "interrupted" with their logs whole and they begin no other; then they
+    exit, and the first error is raised."""
+    pool = _pool_context().Pool(workers, initializer=_init_worker, initargs=(counter,))
+    processes = list(getattr(pool, "_pool", ()))        # the pool's workers (they are never replaced here)
+
+    def abort() -> None:                                # a second signal: kill them now
+        for p in processes:
+            p.kill()
+    interrupt.on_abort(abort)
+    error: BaseException | None = None
+    try:
+        pending = pool.imap(_run_job, jobs)
+        while True:
+            try:
+                r = pending.next(timeout=0.2)
+            except mp.TimeoutError:
+                r = None
+            except StopIteration:
+                break
+            except Exception as exc:       # an episode failed: the others stop under control first
+                error = error or exc
+                r = None
+            if r is not None:
+                results.append(r)
+            stop = interrupt.requested() or ("SIGTERM" if error is not None else None)
+            if stop:
+                interrupt.forward((p.pid for p in processes), signal.Signals[stop])
+    except BaseException as exc:
+        error = exc
+        interrupt.forward((p.pid for p in processes), signal.SIGTERM)
+    finally:
+        pool.close()                       # the workers exit once their episodes have ended
+        pool.join()
+        interrupt.on_abort(None)
+    if error is not None:
+        raise error
 
 
 class _Poller:
@@ -155,7 +171,7 @@ class _Poller:
 
 
 def _init_worker(counter: Any) -> None:
-    interrupt.install()
+    interrupt.install(escalate=False)
     tick_loop.recorded = counter
 
 

@@ -484,8 +484,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
             try:
                 e = episode_from_log(f, options, cache, note)
             except EmptyLogError:
-                note(f"{f} was cut before its first chunk was complete (a recording killed as its episode "
-                     "began): it holds no frame, so it is left out; delete it")
+                note(f"{f} was cut before its first chunk (~4 s of frames) reached the file: it holds no frame, "
+                     "so it is left out; delete it")
             else:
                 e.source["sha256"] = digest
                 episodes.append(e)

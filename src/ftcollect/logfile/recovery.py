@@ -490,9 +490,18 @@ def _write_new(out: Path, data: bytes) -> None:
 
 def _rename_new(src: Path, out: Path) -> None:
     """Rename, refusing to replace a file that appeared meanwhile; then sync the directory."""
-    if out.exists():
-        raise RecoveryError(f"{out} appeared while recovering; recover never overwrites: pass --out ANOTHER.mcap")
-    os.rename(src, out)
+    try:
+        os.link(src, out)           # atomic, and never replaces a file that appeared meanwhile
+    except FileExistsError as exc:
+        raise RecoveryError(f"{out} appeared while recovering; recover never overwrites: pass --out "
+                            "ANOTHER.mcap") from exc
+    except OSError:                 # a file system without hard links: check, then rename
+        if out.exists():
+            raise RecoveryError(f"{out} appeared while recovering; recover never overwrites: pass --out "
+                                "ANOTHER.mcap") from None
+        os.rename(src, out)
+    else:
+        os.unlink(src)
     _sync_dir(out.parent)
 
 

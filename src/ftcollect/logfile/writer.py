@@ -76,6 +76,15 @@ class LogWriter:
             self._file = open(self.active, "xb")
         except OSError as exc:
             raise LogError(f"cannot write {self.active}: {exc.strerror}; choose a writable --out") from exc
+        try:
+            self._start()
+        except BaseException:
+            self._file.close()
+            self.active.unlink(missing_ok=True)
+            raise
+
+    def _start(self) -> None:
+        """The header, schemas, channels and metadata; the per-frame blocks."""
         w = McapWriter(self._file, chunk_size=self.chunk_size, library=f"{LIBRARY_PREFIX}/{__version__}")
         store = typestore()
         self._channels: dict[str, int] = {}

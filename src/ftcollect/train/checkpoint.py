@@ -145,19 +145,21 @@ def writing_run(out: str | Path, overwrite: bool = False) -> Iterator[Path]:
     tmp = root.parent / f".{root.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
+    old = root.parent / f".{root.name}.old-{os.getpid()}"
     try:
         yield tmp
         check_run_dir(root, overwrite)          # again: something may have appeared meanwhile
         if root.exists():
-            old = root.parent / f".{root.name}.old-{os.getpid()}"
             os.rename(root, old)
             os.rename(tmp, root)
-            shutil.rmtree(old)
         else:
             os.rename(tmp, root)
     except BaseException:
+        if old.exists() and not root.exists():  # stopped between the two renames: the old run back
+            os.rename(old, root)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def save_run(run_dir: str | Path, estimator: Estimator, meta: dict[str, Any]) -> Path:
