@@ -125,7 +125,6 @@ def test_a_signal_at_any_instant_leaves_only_whole_logs_and_says_what_was_writte
 
     logs = sorted(out.glob("*.mcap")) if out.exists() else []
     indices = [int(re.search(r"_e(\d+)\.mcap$", p.name).group(1)) for p in logs]
-    assert indices == list(range(len(logs))), f"not a prefix of the run's episodes: {indices}"
     interrupted, frames = 0, 0
     for p in logs:
         log = read_log(p)
@@ -139,7 +138,10 @@ def test_a_signal_at_any_instant_leaves_only_whole_logs_and_says_what_was_writte
             assert 1 <= n < EPISODE_FRAMES, (p, n)
         else:
             assert end["stop"] is None and n == EPISODE_FRAMES, (p, end)
-    assert interrupted <= workers
+    # no episode began after the signal: those open then (at most one a worker) ended
+    # "interrupted", or left no file if they had no frame yet; every earlier one is whole
+    missing = set(range(max(indices) + 1)) - set(indices) if indices else set()
+    assert interrupted + len(missing) <= workers, (indices, interrupted)
     said = re.search(r"fsds interrupted by (SIG\w+): wrote (\d+) of (\d+) logs, (\d+) frames", text)
     assert said, text
     assert said.group(1) == at.sig.name

@@ -3,6 +3,8 @@ recipe moves on, and the logs convert."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 from click.testing import CliRunner
 
@@ -19,6 +21,10 @@ def test_aligned_pins_insert_to_full_depth_within_the_force_ceiling(tmp_path, se
     result = CliRunner().invoke(main, ["pids", "--ik-class", "1", "--duration", "40s", "--max-offset", "0",
                                        "--max-tilt", "0", "--seed", str(1 + seed_offset), "--out", str(tmp_path / "logs")])
     assert result.exit_code == 0, result.output
+    # the summary accounts for every trial: inserted + failed + skipped + unfinished
+    n = {k: int(v) for k, v in re.findall(r"(trials|inserted|failed|reachable start pose\)|the episode ended "
+                                          r"mid-trial\)) (\d+)", result.output)}
+    assert n["trials"] == n["inserted"] + n["failed"] + n["reachable start pose)"] + n["the episode ended mid-trial)"]
     path = next((tmp_path / "logs").glob("pids_ik1_*.mcap"))
     outcomes = _outcomes(path)
     assert len(outcomes) >= 3 and all(o["outcome"] == "inserted" for o in outcomes), outcomes

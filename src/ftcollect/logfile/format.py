@@ -17,6 +17,10 @@ string): log_schema_version, software_version, recipe, config, ik_class, seed, e
 episode_seed, robot, model_hash, tool, ft_frame, control_period (and reference_frame in the
 contact recipes). Message times are the robot's clock (ns); nothing holds wall-clock time.
 
+A log that `ftcollect recover` wrote from one cut short has the header library
+"ftcollect/VERSION recover" and a second metadata record, "ftcollect_recovery" (the source's
+name and sha256, the frames kept and lost: recovery.py).
+
 Every episode's events begin with RECIPE_start {ik_class, episode} and end with RECIPE_end
 {frames, stop, segments, plan_failures, and the recipe's counts}; stop is null for an episode
 that recorded all its frames, "interrupted" for one that Ctrl-C or SIGTERM ended (its log is
