@@ -64,10 +64,22 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def _start(out: Path, workers: int, run: list[str] = RUN) -> subprocess.Popen:
-    return subprocess.Popen([EXE, *run, "--workers", str(workers), "--out", str(out)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
-                            preexec_fn=_default_sigint)
+def _ftcollect(args: list[str], act) -> tuple[int, str, object]:
+    """Run `ftcollect ARGS` in its own process group, its output read as it comes, and
+    act(proc, lines) meanwhile: (exit status, output, what act returned)."""
+    lines: list[str] = []
+    with subprocess.Popen([EXE, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          start_new_session=True, preexec_fn=_default_sigint) as proc:
+        def read() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                lines.append(line)
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        acted = act(proc, lines)
+        rc = proc.wait(timeout=120)
+        reader.join(timeout=10)
+    return rc, "".join(lines), acted
 
 
 def _signal_at(proc: subprocess.Popen, out: Path, at: Instant, lines: list[str]) -> bool:
@@ -99,18 +111,9 @@ def _signal_at(proc: subprocess.Popen, out: Path, at: Instant, lines: list[str])
 
 def _run(out: Path, workers: int, at: Instant, run: list[str] = RUN) -> tuple[int, str, bool]:
     """Run fsds, send the signal at the instant: (exit status, output, whether it was sent)."""
-    lines: list[str] = []
-    with _start(out, workers, run) as proc:
-        def read() -> None:
-            assert proc.stdout is not None
-            for line in proc.stdout:
-                lines.append(line)
-        reader = threading.Thread(target=read, daemon=True)
-        reader.start()
-        sent = _signal_at(proc, out, at, lines)
-        rc = proc.wait(timeout=120)
-        reader.join(timeout=10)
-    return rc, "".join(lines), sent
+    rc, text, sent = _ftcollect([*run, "--workers", str(workers), "--out", str(out)],
+                                lambda proc, lines: _signal_at(proc, out, at, lines))
+    return rc, text, bool(sent)
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -199,23 +202,14 @@ def many_logs(tmp_path_factory) -> Path:
 
 def _interrupt_when(args: list[str], ready, sig: signal.Signals) -> tuple[int, str]:
     """Run `ftcollect ARGS`, send `sig` once ready(output so far) holds."""
-    lines: list[str] = []
-    with subprocess.Popen([EXE, *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          start_new_session=True, preexec_fn=_default_sigint) as proc:
-        def read() -> None:
-            assert proc.stdout is not None
-            for line in proc.stdout:
-                lines.append(line)
-        reader = threading.Thread(target=read, daemon=True)
-        reader.start()
+    def act(proc: subprocess.Popen, lines: list[str]) -> None:
         deadline = time.monotonic() + 120
         while proc.poll() is None and time.monotonic() < deadline and not ready("".join(lines)):
             time.sleep(0.01)
         assert proc.poll() is None, "".join(lines)
         os.killpg(proc.pid, sig)
-        rc = proc.wait(timeout=60)
-        reader.join(timeout=10)
-    return rc, "".join(lines)
+    rc, text, _ = _ftcollect(args, act)
+    return rc, text
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
@@ -240,18 +234,36 @@ def test_an_interrupted_convert_or_train_leaves_nothing_half_written(tmp_path, m
     assert not run.exists() and not list(run.parent.glob(".*")), list(run.parent.iterdir())
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_a_second_signal_stops_at_once_leaving_what_a_sigkill_would(tmp_path, workers):
-    out = tmp_path / "logs"
-    rc, text, sent = _run(out, workers, Instant("grown", 200_000, 0.0, signal.SIGINT, again=True),
-                          ["fsds", "--ik-class", "1", "--duration", "10m", "--episode", "60s"])
-    assert sent and rc == 130, (rc, text)
-    assert "Traceback" not in text and "SIGINT again: stopped now" in text, text
-    for p in out.glob("*.mcap.active"):          # salvageable, as after a SIGKILL
-        try:
-            recover(p, tmp_path / (p.name + ".recovered.mcap"))
-        except FtcollectError as exc:
-            assert "no frame" in str(exc)
+ESCALATE = """
+import os, signal, sys
+from pathlib import Path
+from ftcollect.collect import interrupt
+
+with interrupt.handle_signals():
+    interrupt.on_abort(lambda: Path(sys.argv[1]).write_text("workers killed"))
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(100):
+        pass                              # the handler runs between these
+    assert interrupt.requested() == "SIGINT"
+    print("first: recorded", flush=True)
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(100):
+        pass
+    print("second: not acted on", flush=True)
+"""
+
+
+def test_a_second_signal_stops_at_once(tmp_path):
+    """The first signal is recorded (the run stops at the next period); a second one runs
+    the abort hook (the pool's: kill the workers) and exits 130 at once, as the user asked."""
+    hook = tmp_path / "hook"
+    r = subprocess.run([sys.executable, "-c", ESCALATE, str(hook)], capture_output=True, text=True, timeout=60,
+                       preexec_fn=_default_sigint)
+    assert r.returncode == 130, (r.returncode, r.stdout, r.stderr)
+    assert r.stdout == "first: recorded\n", r.stdout
+    assert "SIGINT: stopping at the next control period (again: stop at once)" in r.stderr
+    assert "SIGINT again: stopped now" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert hook.read_text() == "workers killed"
 
 
 def _episode_1_fails(config, spec, out_dir, backend):

@@ -49,6 +49,9 @@ def _record(signum: int, frame: FrameType | None) -> None:
     global _requested
     if _requested is None:
         _requested = signal.Signals(signum).name
+        if _escalate:
+            sys.stderr.write(f"\n{_requested}: stopping at the next control period (again: stop at once)\n")
+            sys.stderr.flush()
         return
     if not _escalate:
         return                  # a worker: the parent passes signals on more than once
