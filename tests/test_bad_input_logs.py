@@ -333,7 +333,7 @@ CASES = [
          r"record it as at least 3 episodes: a shorter --episode, e.g. --episode 3s for its 10 s", 0,
          put("log", "a.mcap"), creates=RELEASE),
     Case("convert-shows-progress-and-a-summary", ("convert", "{d}", *REG),
-         r"convert: 3/3 logs \(100 %\), .* logs/s.*wrote .*reg/x/1\.0\.0: 3 episodes, 3,000 frames in 1 config.*"
+         r"convert: 3/3 logs \(100 %\), [0-9,]+/s.*wrote .*reg/x/1\.0\.0: 3 episodes, 3,000 frames in 1 config.*"
          r"fsds_ik1: train 1 episode \(1,000 frames\), validation 1 episode \(1,000 frames\), test 1 episode "
          r"\(1,000 frames\).*dropped: nothing\..*repaired: nothing\.", 0,
          both(put("log", "a.mcap"), put("log2", "b.mcap"), put("log3", "c.mcap")), creates=RELEASE),

@@ -383,6 +383,6 @@ def test_evaluate_shows_its_progress_and_ends_with_a_summary(tmp_path):
     _copy("sim", "run")(tmp_path)
     out = run_case(Case("evaluate", ("evaluate", "--model", "{d}/run", "--data", "{d}/sim", "--configs", "fsds_ik1",
                                      "--out", "{d}/eval"), "Fx", code=0, creates=("eval/*",)), tmp_path)
-    assert "evaluate test: 2,000/2,000 frames (100 %)" in out
+    assert "evaluate test: 2,000/2,000 frames scored (100 %)" in out
     assert out.rstrip().splitlines()[-1].startswith("1 model(s) on 2,000 frames of ")
     assert {p.name for p in (tmp_path / "eval").iterdir()} == {"rmse.md", "rmse.csv", "estimate_vs_measured.png"}

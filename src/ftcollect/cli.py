@@ -625,7 +625,8 @@ def evaluate_cmd(models, release, configs, split, out, overwrite, no_verify) -> 
     if there and not overwrite:
         raise click.ClickException(f"{dest} holds an earlier evaluation ({', '.join(there)}); pass --overwrite "
                                    "to replace it, or --out another directory")
-    with Progress(work(runs, release, configs, split) or None, "frames", f"evaluate {split}") as bar:
+    # frames scored, counted once per model pass (an LSTM twice: windows and online)
+    with Progress(work(runs, release, configs, split) or None, "frames scored", f"evaluate {split}") as bar:
         scores, estimates, frames = evaluate(runs, release, configs, split, verify=not no_verify,
                                              progress=bar.update)
     table = markdown(scores)

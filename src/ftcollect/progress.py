@@ -66,7 +66,7 @@ class Progress:
             text += f"/{self.total:,} {self.unit} ({100 * self.n / self.total:.0f} %)"
         else:
             text += f" {self.unit}"
-        text += f", {rate:,.0f} {self.unit}/s, {tqdm.format_interval(elapsed)} elapsed"
+        text += f", {rate:,.0f}/s, {tqdm.format_interval(elapsed)} elapsed"
         if self.total and self.n < self.total:
             text += f", ETA {tqdm.format_interval(eta)}"
         print(text, file=self.file, flush=True)
