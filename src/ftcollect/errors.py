@@ -62,6 +62,11 @@ class Interrupted(BaseException):
         self.signal_name = signal_name
 
 
+# -- hardware --------------------------------------------------------------------------------
+class SensorError(FtcollectError):
+    """A force/torque sensor cannot be reached, or answers outside its protocol."""
+
+
 # -- logs ------------------------------------------------------------------------------------
 class LogError(FtcollectError):
     """A log cannot be written or read as an ftcollect log (missing, damaged, foreign, or of

@@ -1,0 +1,1 @@
+"""Real hardware: the robots' and sensors' own protocols, and emulators that speak them."""
