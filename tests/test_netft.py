@@ -33,7 +33,7 @@ def test_the_bytes_are_the_manuals():
     assert encode_request(RdtCommand.STREAM, 0) == bytes.fromhex("1234 0002 00000000")
     assert encode_request(RdtCommand.STOP, 0) == bytes.fromhex("1234 0000 00000000")
     assert decode_request(bytes.fromhex("1234 0002 0000000a")) == (RdtCommand.STREAM, 10)
-    # record: rdt_sequence, ft_sequence, status (uint32), then six int32 counts
+    # record: rdt_sequence, sequence, status (uint32), then six int32 counts
     raw = bytes.fromhex("00000007 00000100 00000000 000f4240 fff0bdc0 00000000 00000001 ffffffff 7fffffff")
     r = RdtRecord.decode(raw)
     assert (r.rdt_sequence, r.ft_sequence, r.status) == (7, 256, 0)
@@ -71,8 +71,8 @@ def test_the_client_streams_the_emulators_wrench_with_its_age():
             s = ft.latest()
             np.testing.assert_allclose(s.wrench, WRENCH, atol=1e-6)        # one count
             assert s.status == 0 and s.age() < 0.5
-            first = s.ft_sequence
-            assert _until(lambda: ft.latest().ft_sequence > first)          # the sensor's clock runs
+            first = s.sequence
+            assert _until(lambda: ft.latest().sequence > first)          # the sensor's clock runs
             assert ft.garbled == ft.lost == ft.faults == 0
         # told to stop
         assert _until(lambda: [c for c, _ in sensor.requests] == [RdtCommand.STREAM, RdtCommand.STOP])

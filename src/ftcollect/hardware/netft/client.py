@@ -13,23 +13,9 @@ from __future__ import annotations
 import socket
 import threading
 import time
-from dataclasses import dataclass
-
-import numpy as np
-
 from ftcollect.errors import SensorError
 from ftcollect.hardware.netft.protocol import RDT_PORT, Calibration, RdtCommand, RdtRecord, encode_request
-
-
-@dataclass(frozen=True)
-class Sample:
-    wrench: np.ndarray       # (6,) Fx Fy Fz [N], Tx Ty Tz [Nm], sensor frame
-    received: float          # time.monotonic() when it arrived [s]
-    ft_sequence: int         # the sensor's own sample counter
-    status: int              # 0: healthy
-
-    def age(self, now: float | None = None) -> float:
-        return (time.monotonic() if now is None else now) - self.received
+from ftcollect.hardware.sample import Sample
 
 
 class NetFTSensor:

@@ -1,0 +1,103 @@
+"""RobotiqFT300: the FT 300 over its USB serial port (protocol.py), its latest sample kept.
+
+Opening the port writes the Modbus request that starts the 100 Hz data stream; a reader
+thread decodes the frames as they come and keeps the latest with its arrival time
+(time.monotonic). Frames with a wrong CRC (`crc_errors`) and stray bytes (`skipped`) are
+counted, never hidden. Closing sends the 0xFF run that stops the stream.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import serial  # pyserial: the [serial] extra
+
+from ftcollect.errors import SensorError
+from ftcollect.hardware.robotiq.protocol import BAUDRATE, START, STOP, FrameReader
+from ftcollect.hardware.sample import Sample
+
+
+class RobotiqFT300:
+    """Stream a Robotiq FT 300 on serial `port` (e.g. /dev/ttyUSB0). Use as a context manager."""
+
+    def __init__(self, port: str, *, timeout: float = 1.0) -> None:
+        self.port, self.timeout = port, timeout
+        self.frames = 0
+        self._reader = FrameReader()
+        self._latest: Sample | None = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._first = threading.Event()
+        self._serial: serial.Serial | None = None
+        self._thread: threading.Thread | None = None
+
+    @property
+    def crc_errors(self) -> int:
+        return self._reader.crc_errors
+
+    @property
+    def skipped(self) -> int:
+        return self._reader.skipped
+
+    def __enter__(self) -> RobotiqFT300:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> None:
+        try:
+            self._serial = serial.Serial(self.port, BAUDRATE, bytesize=8, parity="N", stopbits=1, timeout=0.05)
+        except (serial.SerialException, OSError) as exc:
+            raise SensorError(f"cannot open the FT 300's port {self.port}: {exc}; check the cable and that "
+                              "you may use the port (the dialout group)") from exc
+        self._serial.write(START)
+        self._thread = threading.Thread(target=self._read, name="ft300-reader", daemon=True)
+        self._thread.start()
+        if not self._first.wait(self.timeout):
+            self.close()
+            raise SensorError(f"no data stream from an FT 300 on {self.port} within {self.timeout:g} s; check its "
+                              "power (24 V) and that it is the sensor's port")
+
+    def _read(self) -> None:
+        assert self._serial is not None
+        while not self._stop.is_set():
+            try:
+                data = self._serial.read(256)
+            except (serial.SerialException, OSError):
+                if self._stop.is_set():
+                    return
+                time.sleep(0.01)
+                continue
+            if not data:
+                continue
+            now = time.monotonic()
+            wrenches = self._reader.feed(data)
+            if wrenches:
+                with self._lock:
+                    self.frames += len(wrenches)
+                    self._latest = Sample(wrenches[-1], now, self.frames, 0)
+                self._first.set()
+
+    def latest(self) -> Sample:
+        with self._lock:
+            s = self._latest
+        if s is None:
+            raise SensorError(f"the FT 300 on {self.port} has sent no frame")
+        return s
+
+    def close(self) -> None:
+        if self._serial is None:
+            return
+        try:
+            self._serial.write(STOP)
+            self._serial.flush()
+        except (serial.SerialException, OSError):
+            pass
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        self._serial.close()
+        self._serial = None
