@@ -62,6 +62,31 @@ class Interrupted(BaseException):
         self.signal_name = signal_name
 
 
+# -- real robots (hardware/) ------------------------------------------------------------------
+class BcapError(FtcollectError):
+    """A Denso controller answered a b-CAP call with a failure HRESULT (high bit set), or a
+    value cannot go into or come out of a b-CAP VARIANT. Carries the code (`hresult`, unsigned;
+    `hex`), its name where DENSO's sources define one, and the controller's text where given."""
+
+    def __init__(self, hresult: int, text: str = "", name: str = "") -> None:
+        self.hresult = hresult & 0xFFFFFFFF
+        self.hex = f"0x{self.hresult:08X}"
+        self.name = name
+        self.text = text
+        label = f"{self.hex} ({name})" if name else self.hex
+        super().__init__(f"b-CAP HRESULT {label}" + (f": {text}" if text else ""))
+
+
+class BcapProtocolError(BcapError):
+    """Bytes that are not a well-formed b-CAP packet (bad SOH, EOT or length, a truncated or
+    overlong argument): the stream can no longer be trusted; close the connection and reconnect."""
+
+    def __init__(self, what: str) -> None:
+        super().__init__(0x80010000, f"not a well-formed b-CAP packet: {what}; close the connection "
+                         "and reconnect (is the peer a b-CAP server?)", "E_INVALIDPACKET")
+        self.what = what
+
+
 # -- logs ------------------------------------------------------------------------------------
 class LogError(FtcollectError):
     """A log cannot be written or read as an ftcollect log (missing, damaged, foreign, or of
