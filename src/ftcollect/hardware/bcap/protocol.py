@@ -281,7 +281,8 @@ def encode_variant(value: object) -> bytes:
 # -- VARIANT decoding -------------------------------------------------------------------------
 def _need(buf: bytes | memoryview, pos: int, n: int, end: int, what: str) -> None:
     if pos + n > end:
-        raise BcapProtocolError(f"{what} needs {n} bytes at offset {pos}, the packet ends at {end}")
+        raise BcapProtocolError(f"{what} needs {n} bytes at offset {pos}, past the end of its "
+                                f"argument or packet at offset {end}")
 
 
 def _decode_bstr(buf: bytes | memoryview, pos: int, end: int) -> tuple[str, int]:
