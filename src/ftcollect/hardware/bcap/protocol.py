@@ -95,9 +95,10 @@ class Function(IntEnum):
     CONTROLLER_DISCONNECT = 4
     CONTROLLER_GET_ROBOT = 7
     CONTROLLER_GET_VARIABLE = 9
-    CONTROLLER_EXECUTE = 17        # e.g. "ClearError", "GetCurErrorInfo"
+    CONTROLLER_EXECUTE = 17        # (handle, command name, parameter), as DENSO's clients send it
     ROBOT_GET_VARIABLE = 62
-    ROBOT_EXECUTE = 64             # e.g. "Motor", "TakeArm", "slvChangeMode", "slvMove"
+    ROBOT_EXECUTE = 64             # the same, on a robot handle (slave mode's commands go here;
+                                   # their names are not checked against DENSO's sources yet)
     ROBOT_CHANGE = 66
     ROBOT_RELEASE = 84
     VARIABLE_GET_VALUE = 101
