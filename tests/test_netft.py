@@ -11,21 +11,12 @@ import time
 import numpy as np
 import pytest
 
+from polling import until
 from ftcollect.errors import SensorError
 from ftcollect.hardware.netft import Calibration, NetFTEmulator, NetFTSensor, RdtCommand, RdtRecord
 from ftcollect.hardware.netft.protocol import decode_request, encode_request
 
 WRENCH = np.array([1.5, -2.25, 30.0, 0.125, -0.5, 0.0625])
-
-
-def _until(condition, timeout: float = 5.0) -> bool:
-    """Wait for `condition()` (a loaded machine streams late, never wrong)."""
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
 
 
 def test_the_bytes_are_the_manuals():
@@ -67,15 +58,15 @@ def test_the_client_streams_the_emulators_wrench_with_its_age():
     cal = Calibration(counts_per_force=1_000_000, counts_per_torque=1_000_000)
     with NetFTEmulator(lambda: WRENCH, rate=1000.0, calibration=cal) as sensor:
         with NetFTSensor(*sensor.address, calibration=cal) as ft:
-            assert _until(lambda: ft.records >= 50)
+            assert until(lambda: ft.records >= 50)
             s = ft.latest()
             np.testing.assert_allclose(s.wrench, WRENCH, atol=1e-6)        # one count
             assert s.status == 0 and s.age() < 0.5
             first = s.sequence
-            assert _until(lambda: ft.latest().sequence > first)          # the sensor's clock runs
+            assert until(lambda: ft.latest().sequence > first)          # the sensor's clock runs
             assert ft.garbled == ft.lost == ft.faults == 0
         # told to stop
-        assert _until(lambda: [c for c, _ in sensor.requests] == [RdtCommand.STREAM, RdtCommand.STOP])
+        assert until(lambda: [c for c, _ in sensor.requests] == [RdtCommand.STREAM, RdtCommand.STOP])
 
 
 def test_garbled_lost_and_faulty_records_are_counted_and_the_stream_goes_on():
@@ -83,9 +74,9 @@ def test_garbled_lost_and_faulty_records_are_counted_and_the_stream_goes_on():
         with NetFTSensor(*sensor.address) as ft:
             sensor.garble(3)
             sensor.drop(5)
-            assert _until(lambda: ft.garbled == 3 and ft.lost == 5 + 3)   # a garbled record's number is lost too
+            assert until(lambda: ft.garbled == 3 and ft.lost == 5 + 3)   # a garbled record's number is lost too
             sensor.status = 0x8000_0000
-            assert _until(lambda: ft.faults > 0 and ft.latest().status == 0x8000_0000)
+            assert until(lambda: ft.faults > 0 and ft.latest().status == 0x8000_0000)
             np.testing.assert_allclose(ft.latest().wrench, WRENCH, atol=1e-6)
 
 

@@ -5,25 +5,16 @@ pseudo-terminal against the emulator."""
 from __future__ import annotations
 
 import struct
-import time
 
 import numpy as np
 import pytest
 
+from polling import until
 from ftcollect.errors import SensorError
 from ftcollect.hardware.robotiq import FT300Emulator, RobotiqFT300
 from ftcollect.hardware.robotiq.protocol import START, FrameReader, crc16, decode_frame, encode_frame
 
 WRENCH = np.array([1.5, -2.25, 30.0, 0.125, -0.5, 0.062])
-
-
-def _until(condition, timeout: float = 5.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
 
 
 def test_crc16_is_modbus():
@@ -64,15 +55,15 @@ def test_the_reader_resynchronises_after_damage_and_counts_it():
 def test_the_client_streams_over_a_serial_port_and_stops_it():
     with FT300Emulator(lambda: WRENCH) as sensor:
         with RobotiqFT300(sensor.port) as ft:
-            assert _until(lambda: ft.frames >= 20)           # 100 Hz
+            assert until(lambda: ft.frames >= 20)           # 100 Hz
             s = ft.latest()
             np.testing.assert_allclose(s.wrench, WRENCH, atol=1e-12)
             assert s.age() < 0.5 and sensor.starts == 1
             sensor.corrupt(2)
-            assert _until(lambda: ft.crc_errors == 2)
+            assert until(lambda: ft.crc_errors == 2)
             seen = ft.frames
-            assert _until(lambda: ft.frames > seen + 5)       # the stream goes on
-        assert _until(lambda: sensor.stops == 1 and not sensor.streaming)
+            assert until(lambda: ft.frames > seen + 5)       # the stream goes on
+        assert until(lambda: sensor.stops == 1 and not sensor.streaming)
 
 
 def test_a_port_that_does_not_exist_or_does_not_stream_is_a_clear_error(tmp_path):
