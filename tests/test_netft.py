@@ -103,3 +103,33 @@ def test_records_from_elsewhere_are_not_taken():
         time.sleep(0.1)
         assert ft.records == seen and ft.garbled == 0
         np.testing.assert_allclose(ft.latest().wrench, WRENCH, atol=1e-6)
+
+
+def test_serve_sim_serves_the_simulated_sensor_over_rdt():
+    """`ftcollect serve-sim --protocol netft`: the real client reads the simulator's F/T
+    reading (the tool's weight, the operator's pushes) over UDP."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = str(Path(sys.executable).parent / "ftcollect")
+    with subprocess.Popen([exe, "serve-sim", "--protocol", "netft", "--port", "0", "--seconds", "30", "--seed", "3"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) as proc:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        m = re.search(r"udp://([\d.]+):(\d+)", line)
+        assert m, line
+        try:
+            with NetFTSensor(m.group(1), int(m.group(2)), timeout=5.0) as ft:
+                readings = []
+                for _ in range(40):
+                    time.sleep(0.05)
+                    readings.append(ft.latest().wrench)
+                assert ft.garbled == 0 and ft.records > 500
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+    w = np.array(readings)
+    assert np.all(np.isfinite(w)) and np.abs(w[:, :3]).max() < 200.0
+    assert np.ptp(w[:, :3], axis=0).max() > 0.05        # a live sensor: noise and pushes, never a constant

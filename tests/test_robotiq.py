@@ -73,3 +73,29 @@ def test_a_port_that_does_not_exist_or_does_not_stream_is_a_clear_error(tmp_path
         sensor.corrupt(10**6)                                 # every frame damaged: nothing usable
         with pytest.raises(SensorError, match=r"no data stream from an FT 300 .* within 0.3 s"):
             RobotiqFT300(sensor.port, timeout=0.3).open()
+
+
+def test_serve_sim_serves_the_simulated_sensor_on_a_serial_port():
+    import re
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    exe = str(Path(sys.executable).parent / "ftcollect")
+    with subprocess.Popen([exe, "serve-sim", "--protocol", "robotiq", "--seconds", "30"], stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True) as proc:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        m = re.search(r"serial port (\S+);", line)
+        assert m, line
+        try:
+            with RobotiqFT300(m.group(1), timeout=5.0) as ft:
+                assert until(lambda: ft.frames >= 30)
+                first = ft.latest()
+                time.sleep(0.3)
+                assert ft.crc_errors == 0 and ft.latest().sequence > first.sequence
+                assert np.all(np.isfinite(ft.latest().wrench))
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)

@@ -330,6 +330,48 @@ def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None
                 max_tilt_deg=max_tilt)
 
 
+@main.command("serve-sim")
+@click.option("--protocol", type=click.Choice(["netft", "robotiq"]), required=True,
+              help="netft: an ATI Net F/T (RDT over UDP); robotiq: a Robotiq FT 300 (serial, on a pseudo-terminal).")
+@click.option("--host", default="127.0.0.1", show_default=True, help="netft: the address to serve on.")
+@click.option("--port", type=click.IntRange(0, 65535), default=49152, show_default=True,
+              help="netft: the UDP port (0: any free one).")
+@click.option("--rate", type=click.FloatRange(min=1.0), default=None,
+              help="Samples per second [default: 1000 for netft, 100 for robotiq, as the sensors].")
+@click.option("--seconds", type=click.FloatRange(min=0.1), default=None, help="Stop after this long (default: Ctrl-C).")
+@click.option("--seed", type=int, default=0, show_default=True)
+def serve_sim(protocol: str, host: str, port: int, rate: float | None, seconds: float | None, seed: int) -> None:
+    """Serve the simulated F/T sensor over a real sensor's own protocol, in real time: the
+    VS060 holds still while the simulated operator pushes on its tool. Point ftcollect's
+    sensor clients (or the vendor's tools) at it to rehearse without the sensor."""
+    import sys
+    import threading
+
+    from ftcollect.sim.live_sensor import LiveSensor
+
+    with LiveSensor(seed=seed) as sensor:
+        if protocol == "netft":
+            from ftcollect.hardware.netft import NetFTEmulator
+
+            server: Any = NetFTEmulator(sensor.wrench, rate=rate or 1000.0, host=host, port=port)
+            where = "an ATI Net F/T (RDT) on udp://{}:{}".format(*server.address)
+        else:
+            from ftcollect.hardware.robotiq import FT300Emulator
+
+            server = FT300Emulator(sensor.wrench, rate=rate or 100.0)
+            where = f"a Robotiq FT 300 on serial port {server.port}"
+        with server:
+            click.echo(f"serving the simulated F/T sensor as {where}; " + (f"for {seconds:g} s" if seconds else
+                                                                             "Ctrl-C stops"))
+            sys.stdout.flush()
+            try:
+                threading.Event().wait(seconds)          # None: until Ctrl-C
+            except KeyboardInterrupt:
+                pass
+        click.echo(f"stopped after {sensor.steps * sensor.period:.1f} s of simulated time"
+                   + (f"; {sensor.late} period(s) the simulation could not keep up with" if sensor.late else ""))
+
+
 @main.command("info")
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 def info(files: tuple[str, ...]) -> None:
