@@ -86,7 +86,7 @@ def test_nothing_listening_is_a_clear_error():
     port = free.getsockname()[1]
     free.close()
     begin = time.monotonic()
-    with pytest.raises(SensorError, match=rf"no RDT record from the Net F/T at 127.0.0.1:{port} within 0.3 s"):
+    with pytest.raises(SensorError, match=rf"no data from the Net F/T at 127.0.0.1:{port} within 0.3 s"):
         NetFTSensor("127.0.0.1", port, timeout=0.3).open()
     assert time.monotonic() - begin < 2.0
 

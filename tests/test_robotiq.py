@@ -71,7 +71,7 @@ def test_a_port_that_does_not_exist_or_does_not_stream_is_a_clear_error(tmp_path
         RobotiqFT300(str(tmp_path / "ttyUSB9")).open()
     with FT300Emulator(lambda: WRENCH) as sensor:
         sensor.corrupt(10**6)                                 # every frame damaged: nothing usable
-        with pytest.raises(SensorError, match=r"no data stream from an FT 300 .* within 0.3 s"):
+        with pytest.raises(SensorError, match=r"no data from an FT 300 on .* within 0.3 s"):
             RobotiqFT300(sensor.port, timeout=0.3).open()
 
 

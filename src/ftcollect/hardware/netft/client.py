@@ -11,57 +11,40 @@ every Sample).
 from __future__ import annotations
 
 import socket
-import threading
 import time
 from ftcollect.errors import SensorError
 from ftcollect.hardware.netft.protocol import RDT_PORT, Calibration, RdtCommand, RdtRecord, encode_request
-from ftcollect.hardware.sample import Sample
+from ftcollect.hardware.sample import Sample, SensorStream
 
 
-class NetFTSensor:
+class NetFTSensor(SensorStream):
     """Stream an ATI Net F/T at `host` (RDT, UDP port 49152). Use as a context manager."""
 
     def __init__(self, host: str, port: int = RDT_PORT, calibration: Calibration = Calibration(), *,
                  timeout: float = 1.0) -> None:
+        super().__init__(timeout)
         self.address = (host, port)
+        self.what = f"the Net F/T at {host}:{port}"
         self.calibration = calibration
-        self.timeout = timeout
         self.records = self.garbled = self.lost = self.faults = 0
-        self._latest: Sample | None = None
         self._last_rdt: int | None = None
         self._error: BaseException | None = None
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._first = threading.Event()
         self._sock: socket.socket | None = None
-        self._thread: threading.Thread | None = None
-
-    def __enter__(self) -> NetFTSensor:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def open(self) -> None:
         """Start the stream; SensorError when no record comes within `timeout`."""
-        host, port = self.address
         try:
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sock.connect(self.address)          # records from this address only
             sock.settimeout(0.05)
             sock.send(encode_request(RdtCommand.STREAM, 0))
         except OSError as exc:
-            raise SensorError(f"cannot reach the Net F/T at {host}:{port}: {exc.strerror or exc}; check the "
-                              "address and the network") from exc
+            raise SensorError(f"cannot reach {self.what}: {exc.strerror or exc}; check the address and the "
+                              "network") from exc
         self._sock = sock
-        self._thread = threading.Thread(target=self._read, name="netft-reader", daemon=True)
-        self._thread.start()
-        if not self._first.wait(self.timeout):
-            self.close()
-            raise SensorError(f"no RDT record from the Net F/T at {host}:{port} within {self.timeout:g} s; check "
-                              "its address, that RDT is enabled on its configuration page, and the firewall "
-                              "(UDP 49152)")
+        self._start_reader("netft-reader")
+        self._wait_first("check its address, that RDT is enabled on its configuration page, and the firewall "
+                         "(UDP 49152)")
 
     def _read(self) -> None:
         assert self._sock is not None
@@ -82,28 +65,17 @@ class NetFTSensor:
             except SensorError:
                 self.garbled += 1
                 continue
-            with self._lock:
-                gap = 1 if self._last_rdt is None else (r.rdt_sequence - self._last_rdt) & 0xFFFFFFFF
-                self.lost += max(0, gap - 1)       # the sequence wraps at 2**32
-                self._last_rdt = r.rdt_sequence
-                self.records += 1
-                self.faults += r.status != 0
-                self._latest = Sample(self.calibration.wrench(r.counts), now, r.ft_sequence, r.status)
-            self._first.set()
+            gap = 1 if self._last_rdt is None else (r.rdt_sequence - self._last_rdt) & 0xFFFFFFFF
+            self.lost += max(0, gap - 1)           # the sequence wraps at 2**32
+            self._last_rdt = r.rdt_sequence
+            self.records += 1
+            self.faults += r.status != 0
+            self._publish(Sample(self.calibration.wrench(r.counts), now, r.ft_sequence, r.status))
 
     @property
     def local_address(self) -> tuple[str, int] | None:
         """Where this client receives the records (None when closed)."""
         return None if self._sock is None else self._sock.getsockname()[:2]
-
-    def latest(self) -> Sample:
-        """The newest sample (SensorError if the stream has not started)."""
-        with self._lock:
-            s = self._latest
-        if s is None:
-            raise SensorError(f"the Net F/T at {self.address[0]}:{self.address[1]} has sent no record"
-                              + (f" ({self._error})" if self._error else ""))
-        return s
 
     def close(self) -> None:
         """Stop the stream (the sensor is told to stop sending) and the reader."""
@@ -113,8 +85,6 @@ class NetFTSensor:
             self._sock.send(encode_request(RdtCommand.STOP, 0))
         except OSError:
             pass                              # gone already: nothing to stop
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
+        self._stop_reader()
         self._sock.close()
         self._sock = None

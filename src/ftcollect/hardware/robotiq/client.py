@@ -8,29 +8,25 @@ counted, never hidden. Closing sends the 0xFF run that stops the stream.
 
 from __future__ import annotations
 
-import threading
 import time
 
 import serial  # pyserial: the [serial] extra
 
 from ftcollect.errors import SensorError
 from ftcollect.hardware.robotiq.protocol import BAUDRATE, START, STOP, FrameReader
-from ftcollect.hardware.sample import Sample
+from ftcollect.hardware.sample import Sample, SensorStream
 
 
-class RobotiqFT300:
+class RobotiqFT300(SensorStream):
     """Stream a Robotiq FT 300 on serial `port` (e.g. /dev/ttyUSB0). Use as a context manager."""
 
     def __init__(self, port: str, *, timeout: float = 1.0) -> None:
-        self.port, self.timeout = port, timeout
+        super().__init__(timeout)
+        self.port = port
+        self.what = f"an FT 300 on {port}"
         self.frames = 0
         self._reader = FrameReader()
-        self._latest: Sample | None = None
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._first = threading.Event()
         self._serial: serial.Serial | None = None
-        self._thread: threading.Thread | None = None
 
     @property
     def crc_errors(self) -> int:
@@ -40,13 +36,6 @@ class RobotiqFT300:
     def skipped(self) -> int:
         return self._reader.skipped
 
-    def __enter__(self) -> RobotiqFT300:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     def open(self) -> None:
         try:
             self._serial = serial.Serial(self.port, BAUDRATE, bytesize=8, parity="N", stopbits=1, timeout=0.05)
@@ -54,12 +43,8 @@ class RobotiqFT300:
             raise SensorError(f"cannot open the FT 300's port {self.port}: {exc}; check the cable and that "
                               "you may use the port (the dialout group)") from exc
         self._serial.write(START)
-        self._thread = threading.Thread(target=self._read, name="ft300-reader", daemon=True)
-        self._thread.start()
-        if not self._first.wait(self.timeout):
-            self.close()
-            raise SensorError(f"no data stream from an FT 300 on {self.port} within {self.timeout:g} s; check its "
-                              "power (24 V) and that it is the sensor's port")
+        self._start_reader("ft300-reader")
+        self._wait_first("check its power (24 V) and that it is the sensor's port")
 
     def _read(self) -> None:
         assert self._serial is not None
@@ -76,17 +61,8 @@ class RobotiqFT300:
             now = time.monotonic()
             wrenches = self._reader.feed(data)
             if wrenches:
-                with self._lock:
-                    self.frames += len(wrenches)
-                    self._latest = Sample(wrenches[-1], now, self.frames, 0)
-                self._first.set()
-
-    def latest(self) -> Sample:
-        with self._lock:
-            s = self._latest
-        if s is None:
-            raise SensorError(f"the FT 300 on {self.port} has sent no frame")
-        return s
+                self.frames += len(wrenches)
+                self._publish(Sample(wrenches[-1], now, self.frames, 0))
 
     def close(self) -> None:
         if self._serial is None:
@@ -96,8 +72,6 @@ class RobotiqFT300:
             self._serial.flush()
         except (serial.SerialException, OSError):
             pass
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=1.0)
+        self._stop_reader()
         self._serial.close()
         self._serial = None
