@@ -10,7 +10,11 @@ variants run in alternating blocks so that the machine's noise falls on each ali
   log        the loop recording every frame into an MCAP log (LogWriter, chunks compressed
              in the loop's thread);
   log+est    the same, and an exported estimator (an MLP 256, ONNX) run on each frame, as a
-             sensorless force controller would.
+             sensorless force controller would;
+
+each under the normal scheduler and under SCHED_FIFO (`--rt-priority`, hardware/realtime.py:
+this process's threads and serve-sim's at the priority ros2_control's controller manager
+takes, 50), switched block by block; the CPU-bound load stays under the normal scheduler.
 
 Measured per cycle by the driver: lateness (how long after the controller's cycle the
 setpoint went out; 0 when before it), missed cycles (a step of the controller's timestamps
@@ -20,12 +24,13 @@ when the setpoint went out: what the loop spends blocked in that wait, the inter
 for the sensor's reader thread). The estimator is trained on a minute of simulated fsds at
 125 Hz first (about a minute).
 
-    python benchmarks/bench_hardware_loop.py [--minutes 10] [--block 30] [--load 1]
+    python benchmarks/bench_hardware_loop.py [--minutes 10] [--block 30] [--load 1] [--priority 50]
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import re
 import subprocess
 import sys
@@ -42,6 +47,7 @@ from ftcollect.datasets.release import convert
 from ftcollect.estimators import Estimator
 from ftcollect.hardware.bcap.robot import BcapRobot, Watchdog
 from ftcollect.hardware.netft import NetFTSensor
+from ftcollect.hardware.realtime import RealtimeError, set_priority
 from ftcollect.logfile import LogWriter
 from ftcollect.robots import RobotModel, SceneConfig
 from ftcollect.sim.backend import sim_backend
@@ -54,6 +60,7 @@ from results import Report
 
 PERIOD = 0.008
 VARIANTS = ("bare", "log", "log+est")
+SCHEDULERS = ("normal", "fifo")
 LOAD = "import itertools\nx = 0\nfor i in itertools.count():\n    x = (x * 31 + i) % 1000003\n"
 
 
@@ -101,6 +108,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0, help="of log+est in all (the others: a third each)")
     ap.add_argument("--block", type=float, default=30.0, help="s of log+est per block")
     ap.add_argument("--load", type=int, default=1, help="CPU-bound processes beside the loop")
+    ap.add_argument("--priority", type=int, default=50, help="SCHED_FIFO priority of the fifo blocks")
     args = ap.parse_args()
     model = RobotModel.load(SceneConfig(tool="sphere50"))
     with tempfile.TemporaryDirectory() as tmp:
@@ -111,10 +119,16 @@ def main() -> None:
         est = Estimator(onnx, threads=1)
         server, host, port, ft_host, ft_port, ft_http = serve()
         loads = [subprocess.Popen([sys.executable, "-c", LOAD]) for _ in range(args.load)]
-        stats: dict[str, dict[str, list[float]]] = {v: {"lateness": [], "latency": [], "slack": [], "est": [],
-                                                        "cycle": []} for v in VARIANTS}
-        missed = {v: 0 for v in VARIANTS}
-        cycles = {v: 0 for v in VARIANTS}
+        keys = [(sched, v) for sched in SCHEDULERS for v in VARIANTS]
+        stats: dict[tuple[str, str], dict[str, list[float]]] = {
+            k: {"lateness": [], "latency": [], "slack": [], "est": [], "cycle": []} for k in keys}
+        missed = {k: 0 for k in keys}
+        cycles = {k: 0 for k in keys}
+        try:
+            set_priority(args.priority)
+            set_priority(0)
+        except RealtimeError as exc:
+            raise SystemExit(f"the fifo blocks need SCHED_FIFO: {exc}")
         try:
             p = model.params
             robot = BcapRobot(host, port, joint_names=model.joint_names, position_limits=model.position_limits,
@@ -126,10 +140,14 @@ def main() -> None:
                 monitor = SafetyMonitor(model.position_limits, p.velocity_limit, PERIOD)
                 blocks = max(1, int(round(args.minutes * 60 / args.block)))
                 per = {"bare": args.block / 3, "log": args.block / 3, "log+est": args.block}
-                for b in range(blocks):
+                for b, sched in itertools.product(range(blocks), SCHEDULERS):
+                    prio = args.priority if sched == "fifo" else 0
+                    set_priority(prio, server.pid)
+                    set_priority(prio)
                     for variant in VARIANTS:
+                        key = (sched, variant)
                         n = int(round(per[variant] / PERIOD))
-                        log = LogWriter(root / f"{variant}_{b}.mcap", {}, model.joint_names, with_truth=False) \
+                        log = LogWriter(root / f"{sched}_{variant}_{b}.mcap", {}, model.joint_names, with_truth=False) \
                             if variant != "bare" else None
                         mark, missed_before = robot.stats.cycles, robot.stats.missed
                         est_s: list[float] = []
@@ -154,15 +172,15 @@ def main() -> None:
                             TickLoop(robot, monitor).run(feed(traj.setpoints(n)))
                         st = robot.stats
                         for name in ("lateness", "latency", "slack"):
-                            stats[variant][name] += getattr(st, name)[mark:]
-                        stats[variant]["est"] += est_s
-                        stats[variant]["cycle"] += cyc
+                            stats[key][name] += getattr(st, name)[mark:]
+                        stats[key]["est"] += est_s
+                        stats[key]["cycle"] += cyc
                         # the driver's own count: controller cycles skipped between two replies
                         # (the block's first step follows the holder's cycles, not the last step)
-                        missed[variant] += robot.stats.missed - missed_before
-                        cycles[variant] += n
+                        missed[key] += robot.stats.missed - missed_before
+                        cycles[key] += n
                     done = (b + 1) * args.block / 60
-                    print(f"  block {b + 1}/{blocks}: {done:.1f} min of log+est", flush=True)
+                    print(f"  block {b + 1}/{blocks}, {sched}: {done:.1f} min of log+est each", flush=True)
                 held = robot.stats.held
         finally:
             for proc in loads:
@@ -173,13 +191,14 @@ def main() -> None:
                  f"beside; {args.minutes:g} min of log+est in {blocks} blocks of {args.block:g} s, alternating with "
                  "bare and log")
     report.print("")
-    report.print(f"{'variant':10s} {'cycles':>8s} {'missed':>7s} {'lateness p50/p99/p99.9/max ms':>32s} "
+    report.print(f"{'scheduler':10s} {'variant':10s} {'cycles':>8s} {'missed':>7s} {'lateness p50/p99/p99.9/max ms':>32s} "
                  f"{'send->reply p50/p99/p99.9 ms':>30s} {'slack p50/p0.1 ms':>19s} {'estimator p50/p99.9 ms':>24s}")
-    for v in VARIANTS:
-        s = {k: np.asarray(x) * 1e3 for k, x in stats[v].items()}
+    for key in keys:
+        sched, v = key
+        s = {k: np.asarray(x) * 1e3 for k, x in stats[key].items()}
         la, lt, sl = s["lateness"], s["latency"], s["slack"]
         est_txt = f"{np.percentile(s['est'], 50):.3f} / {np.percentile(s['est'], 99.9):.3f}" if len(s["est"]) else "-"
-        report.print(f"{v:10s} {cycles[v]:8d} {missed[v]:7d} "
+        report.print(f"{sched:10s} {v:10s} {cycles[key]:8d} {missed[key]:7d} "
                      f"{np.percentile(la, 50):7.3f} /{np.percentile(la, 99):6.3f} /{np.percentile(la, 99.9):6.3f} /"
                      f"{la.max():6.3f} {np.percentile(lt, 50):9.3f} /{np.percentile(lt, 99):6.3f} /"
                      f"{np.percentile(lt, 99.9):6.3f} {np.percentile(sl, 50):8.3f} /{np.percentile(sl, 0.1):6.3f} "
@@ -188,7 +207,7 @@ def main() -> None:
     reads = re.search(r"(\d+) slave-mode command\(s\) read, or answered, only after", served or "")
     report.print("")
     report.print(f"cycles the driver held while the loop was between blocks: {held}; the emulator's own late ticks "
-                 f"(skipped cycles): {late.group(1) if late else 0}; commands the emulator read or answered only after "
+                 f"(skipped cycles), both schedulers together: {late.group(1) if late else 0}; commands the emulator read or answered only after "
                  f"their cycle had passed: {reads.group(1) if reads else 0}")
     report.save()
 

@@ -209,6 +209,10 @@ def _recipe_options(tool: str):
         click.option("--max-missed", type=click.IntRange(min=0), default=1, show_default=True,
                      help="Real arm (b-CAP): controller cycles in a row that may run on the previous setpoint "
                           "before the watchdog stops the arm."),
+        click.option("--rt-priority", type=click.IntRange(0, 99), default=0, show_default=True,
+                     help="Real arm: run the control loop in SCHED_FIFO at this priority (Linux; 50 as ros2_control's "
+                          "controller manager), so that other processes cannot delay its cycles; 0: the normal "
+                          "scheduler."),
     )
 
 
@@ -321,10 +325,23 @@ def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any
 
     interrupt.refuse_abort("the arm is being stopped under control and that is not cut short; for an immediate "
                            "stop use the emergency stop")
+    if c["rt_priority"]:                     # after the rehearsal, which is not real-time work
+        _realtime(name, c["rt_priority"])
     click.echo(f"{name} on the real arm {hardware.robot} with the F/T sensor {hardware.ft}: the arm moves; keep the "
                "emergency stop within reach (Ctrl-C stops it under control)")
     _collect(name, total, period, n_episodes, c["ik_class"], c["seed"], 1, out_dir,
              lambda progress: collect(config, out_dir, hardware, workers=1, progress=progress))
+
+
+def _realtime(name: str, priority: int) -> None:
+    """This process's threads to SCHED_FIFO `priority`, said; a refusal is a warning (the run
+    goes on under the normal scheduler, its watchdog unchanged), as ros2_control does."""
+    from ftcollect.hardware.realtime import RealtimeError, set_priority
+
+    try:
+        click.echo(f"{name}: scheduling {set_priority(priority)}")
+    except RealtimeError as exc:
+        click.echo(f"warning: {exc}; running under the normal scheduler", err=True)
 
 
 def _description(given: str | None, arm: str | None) -> str:
@@ -349,7 +366,7 @@ def _description(given: str | None, arm: str | None) -> str:
 def _hardware_setup(c: dict[str, Any]) -> Any:
     """The HardwareSetup the options name, or None for the simulator."""
     if c["robot"] == "sim":
-        for flag in ("ft", "dry_run", "unattended", "motors_off_on_stop"):
+        for flag in ("ft", "dry_run", "unattended", "motors_off_on_stop", "rt_priority"):
             if c[flag]:
                 raise click.UsageError(f"--{flag.replace('_', '-')} is for a real arm: give --robot bcap://HOST too")
         return None
@@ -510,9 +527,13 @@ def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None
               help="The simulated arm: one of ftcollect's robot descriptions or a description directory.")
 @click.option("--seconds", type=click.FloatRange(min=0.1), default=None, help="Stop after this long (default: Ctrl-C).")
 @click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--rt-priority", type=click.IntRange(0, 99), default=0, show_default=True,
+              help="Run the emulated controller in SCHED_FIFO at this priority (Linux), as a real controller has a "
+                   "real-time CPU of its own; 0: the normal scheduler.")
 def serve_sim(protocols: tuple[str, ...], ros2_rate: float, host: str, port: int, bcap_port: int,
               netft_http_port: int, rate: float | None, hands: str | None, command_timeout: float | None, ik_class: int | None,
-              classes_file: str | None, tool: str, description: str, seconds: float | None, seed: int) -> None:
+              classes_file: str | None, tool: str, description: str, seconds: float | None, seed: int,
+              rt_priority: int) -> None:
     """Serve a simulated arm (the VS060 unless --description says another) and its F/T sensor over
     the real hardware's own protocols, in
     real time, so that ftcollect's drivers (or the vendors' tools) run against it: the arm
@@ -534,6 +555,8 @@ def serve_sim(protocols: tuple[str, ...], ros2_rate: float, host: str, port: int
         raise click.UsageError("--hands guide moves the arm: serve it too (--protocol bcap or ros2)")
     if "netft" in chosen and "robotiq" in chosen:
         raise click.UsageError("serve one F/T sensor: --protocol netft or --protocol robotiq, not both")
+    if rt_priority:                          # before the emulators' threads start: they inherit it
+        _realtime("serve-sim", rt_priority)
     with contextlib.ExitStack() as stack:
         lines = []
         arm_protocol = "bcap" if "bcap" in chosen else "ros2" if "ros2" in chosen else None

@@ -164,6 +164,8 @@ def _link_line(link: dict) -> str:
             line += f", following error max {robot['following_error_max_rad']:.4f} rad"
         if "lost" in robot:
             line += f", joint states lost {robot['lost']:,}"
+        if "scheduling" in robot:
+            line += f", {robot['scheduling']}"
         parts.append(line + f", {robot.get('held', 0):,} cycles held while the recipe paused")
     if ft:
         parts.append("F/T " + ", ".join(f"{k} {v:,}" for k, v in ft.items() if isinstance(v, int)))

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from ftcollect.errors import BcapConnectionError, BcapError, HardwareFault, RobotStateError, SetpointError
+from ftcollect.hardware import realtime
 from ftcollect.hardware.bcap.client import BcapClient
 from ftcollect.hardware.bcap.slave import MODE_2_J, SlaveMode, SlaveReply, clear_error, current_joints, describe
 from ftcollect.hardware.sample import SensorStream
@@ -246,7 +247,7 @@ class BcapRobot(StopsOnExit):
         return dict(self._description)
 
     def counters(self) -> dict[str, object]:
-        out: dict[str, object] = {"robot": self.stats.summary()}
+        out: dict[str, object] = {"robot": {**self.stats.summary(), "scheduling": realtime.current()}}
         if self.sensor is not None:
             out["ft_sensor"] = self.sensor.counters()
         return out

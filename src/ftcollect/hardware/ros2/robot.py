@@ -109,6 +109,7 @@ from typing import Any
 import numpy as np
 
 from ftcollect.errors import HardwareFault, RobotStateError
+from ftcollect.hardware import realtime
 from ftcollect.hardware.ros2.dds import COMMAND_QOS, SENSOR_QOS, Participant, Writer
 from ftcollect.hardware.ros2.robot_file import CommandInterface, Ros2RobotFile
 from ftcollect.hardware.ros2.types import (Float64MultiArray, Header, JointState, JointTrajectory,
@@ -456,7 +457,8 @@ class Ros2Robot(StopsOnExit):
         late = np.asarray(self.lateness) * 1e3
         robot: dict[str, object] = {"cycles": len(late), "held": self.held_cycles,
                                     "joint_states": self._js.received, "lost": self._js.lost,
-                                    "following_error_max_rad": self.following_error_max}
+                                    "following_error_max_rad": self.following_error_max,
+                                    "scheduling": realtime.current()}
         if len(late):
             robot.update({"lateness_p99.9_ms": float(np.percentile(late, 99.9)), "lateness_max_ms": float(late.max())})
         return {"robot": robot, "ft_sensor": {"wrenches": self._ft.received, "lost": self._ft.lost}}
