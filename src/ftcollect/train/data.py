@@ -9,6 +9,7 @@ file's checksum is checked against the manifest as it is read (`verify=False` sk
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -245,3 +246,84 @@ def window_ends(frames: Frames, length: int) -> np.ndarray:
     if not parts:
         raise DataError(f"no episode is {length} frames long; use shorter windows or longer episodes")
     return np.concatenate(parts)
+
+
+HOLDOUT = 0.1      # share of each training episode's end held out when a config has no validation split
+
+Notify = Callable[[str], None]
+
+
+def notify_or_warn(notify: Notify | None, text: str) -> None:
+    if notify is not None:
+        notify(text)
+    else:
+        warnings.warn(text, stacklevel=3)
+
+
+def hold_out_tails(frames: Frames, share: float, select: Callable[[str], bool]) -> tuple[Frames, Frames]:
+    """(kept, held out): the last `share` of each selected episode, in time, held out; other
+    episodes (and episodes of one frame) stay whole in `kept`. Both keep episodes contiguous."""
+    keep_parts: list[np.ndarray] = []
+    out_parts: list[np.ndarray] = []
+    keep_starts, out_starts = [0], [0]
+    keep_eps: list[str] = []
+    out_eps: list[str] = []
+    for name, a, b in zip(frames.episodes, frames.starts[:-1], frames.starts[1:]):
+        a, b = int(a), int(b)
+        cut = b - (max(1, round(share * (b - a))) if select(name) and b - a >= 2 else 0)
+        keep_parts.append(np.arange(a, cut))
+        keep_starts.append(keep_starts[-1] + cut - a)
+        keep_eps.append(name)
+        if cut < b:
+            out_parts.append(np.arange(cut, b))
+            out_starts.append(out_starts[-1] + b - cut)
+            out_eps.append(name)
+
+    def take(parts: list[np.ndarray], starts: list[int], eps: list[str]) -> Frames:
+        idx = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        return Frames(frames.x[idx], frames.y[idx], np.asarray(starts, dtype=np.int64), tuple(eps), frames.period,
+                      frames.effort)
+
+    return take(keep_parts, keep_starts, keep_eps), take(out_parts, out_starts, out_eps)
+
+
+def validation_frames(release: str | Path, names: tuple[str, ...], inputs: tuple[str, ...], train_frames: Frames,
+                verify: bool, notify: Notify | None) -> tuple[Frames, Frames, dict]:
+    """(training frames, validation frames, what the checkpoint records about validation):
+    the configs' validation splits; for a config without one, the last HOLDOUT of each of
+    its training episodes, in time, said through `notify`."""
+    lacking = tuple(c for c in names if not has_split(release, c, "validation"))
+    having = tuple(c for c in names if c not in lacking)
+    parts = [load(release, having, "validation", inputs, verify=verify)] if having else []
+    record: dict = {"splits": list(having)}
+    if lacking:
+        train_frames, held = hold_out_tails(train_frames, HOLDOUT, lambda e: e.split("/", 1)[0] in lacking)
+        if len(held) == 0:
+            raise DataError(f"{', '.join(lacking)} has no validation split and its training episodes are too short "
+                            "to hold out a part: collect longer or more episodes")
+        parts.append(held)
+        record["held_out"] = {"configs": list(lacking), "share": HOLDOUT, "episodes": len(held.episodes),
+                              "frames": len(held)}
+        notify_or_warn(notify, f"{', '.join(lacking)} {'has' if len(lacking) == 1 else 'have'} no validation split: "
+                        f"held out the last {HOLDOUT:.0%} of each of {len(held.episodes)} training episode(s) "
+                        f"in time ({len(held):,} frames) as validation")
+    val = parts[0] if len(parts) == 1 else concat(*parts)
+    return train_frames, val, record
+
+
+def signal_settings(release: str | Path, frames: Frames) -> dict:
+    """What the release's frames were made with, which an online estimator must reproduce
+    and later data must match: the frame period (s), the derivative filter of q̇ and q̈ and
+    what the current columns hold (effort_quantity: "current", motor current in A, or
+    "torque", joint torque in Nm; effort: where they came from, in words)."""
+    manifest = read_manifest(release)
+    return {"period": frames.period if frames.period else 0.01,
+            "derivative": (manifest.get("converter") or {}).get("derivative", {}),
+            "effort": effort_meaning(manifest, frames.effort), "effort_quantity": frames.effort}
+
+
+def concat(a: Frames, *more: Frames) -> Frames:
+    for b in more:
+        a = Frames(np.concatenate([a.x, b.x]), np.concatenate([a.y, b.y]),
+                   np.concatenate([a.starts, b.starts[1:] + len(a)]), a.episodes + b.episodes, a.period, a.effort)
+    return a

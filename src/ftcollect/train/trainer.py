@@ -24,8 +24,9 @@ from torch import nn
 from ftcollect.datasets.registry import read_manifest
 from ftcollect.errors import DataError, ReleaseError, TrainError
 from ftcollect.train.checkpoint import Run, check_run_dir, save_run, writing_run
-from ftcollect.train.data import (INPUT_SETS, TARGET, Frames, Normalization, effort_meaning, has_split, load,
-                                  parse_configs, release_ref, window_ends)
+from ftcollect.train.data import (HOLDOUT, INPUT_SETS, TARGET, Frames, Normalization, Notify, concat,  # noqa: F401
+                                  hold_out_tails, load, notify_or_warn, parse_configs, release_ref, signal_settings,
+                                  validation_frames, window_ends)
 from ftcollect.train.models import Estimator, LinearModel, ModelConfig, build
 from ftcollect.train.plots import plot_curve, plot_ridge
 
@@ -215,69 +216,6 @@ def fit_ridge(net: LinearModel, train: Tensors, val: Tensors, chunk: int = 65536
     return state, [row], n / seconds, sweep
 
 
-HOLDOUT = 0.1      # share of each training episode's end held out when a config has no validation split
-
-Notify = Callable[[str], None]
-
-
-def _notify(notify: Notify | None, text: str) -> None:
-    if notify is not None:
-        notify(text)
-    else:
-        warnings.warn(text, stacklevel=3)
-
-
-def hold_out_tails(frames: Frames, share: float, select: Callable[[str], bool]) -> tuple[Frames, Frames]:
-    """(kept, held out): the last `share` of each selected episode, in time, held out; other
-    episodes (and episodes of one frame) stay whole in `kept`. Both keep episodes contiguous."""
-    keep_parts: list[np.ndarray] = []
-    out_parts: list[np.ndarray] = []
-    keep_starts, out_starts = [0], [0]
-    keep_eps: list[str] = []
-    out_eps: list[str] = []
-    for name, a, b in zip(frames.episodes, frames.starts[:-1], frames.starts[1:]):
-        a, b = int(a), int(b)
-        cut = b - (max(1, round(share * (b - a))) if select(name) and b - a >= 2 else 0)
-        keep_parts.append(np.arange(a, cut))
-        keep_starts.append(keep_starts[-1] + cut - a)
-        keep_eps.append(name)
-        if cut < b:
-            out_parts.append(np.arange(cut, b))
-            out_starts.append(out_starts[-1] + b - cut)
-            out_eps.append(name)
-
-    def take(parts: list[np.ndarray], starts: list[int], eps: list[str]) -> Frames:
-        idx = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
-        return Frames(frames.x[idx], frames.y[idx], np.asarray(starts, dtype=np.int64), tuple(eps), frames.period,
-                      frames.effort)
-
-    return take(keep_parts, keep_starts, keep_eps), take(out_parts, out_starts, out_eps)
-
-
-def _validation(release: str | Path, names: tuple[str, ...], inputs: tuple[str, ...], train_frames: Frames,
-                verify: bool, notify: Notify | None) -> tuple[Frames, Frames, dict]:
-    """(training frames, validation frames, what the checkpoint records about validation):
-    the configs' validation splits; for a config without one, the last HOLDOUT of each of
-    its training episodes, in time, said through `notify`."""
-    lacking = tuple(c for c in names if not has_split(release, c, "validation"))
-    having = tuple(c for c in names if c not in lacking)
-    parts = [load(release, having, "validation", inputs, verify=verify)] if having else []
-    record: dict = {"splits": list(having)}
-    if lacking:
-        train_frames, held = hold_out_tails(train_frames, HOLDOUT, lambda e: e.split("/", 1)[0] in lacking)
-        if len(held) == 0:
-            raise DataError(f"{', '.join(lacking)} has no validation split and its training episodes are too short "
-                            "to hold out a part: collect longer or more episodes")
-        parts.append(held)
-        record["held_out"] = {"configs": list(lacking), "share": HOLDOUT, "episodes": len(held.episodes),
-                              "frames": len(held)}
-        _notify(notify, f"{', '.join(lacking)} {'has' if len(lacking) == 1 else 'have'} no validation split: "
-                        f"held out the last {HOLDOUT:.0%} of each of {len(held.episodes)} training episode(s) "
-                        f"in time ({len(held):,} frames) as validation")
-    val = parts[0] if len(parts) == 1 else concat(*parts)
-    return train_frames, val, record
-
-
 def train(release: str | Path, configs: str | tuple[str, ...], config: TrainConfig, out: str | Path,
           progress: Callable[[Epoch, bool], None] | None = None, *, overwrite: bool = False,
           verify: bool = True, notify: Notify | None = None) -> RunResult:
@@ -305,7 +243,7 @@ def _train(release: str | Path, configs: str | tuple[str, ...], config: TrainCon
     train_frames = load(release, names, "train", inputs, verify=verify)
     if base is not None:
         base.check_data(release, train_frames)
-    train_frames, val_frames, validation = _validation(release, names, inputs, train_frames, verify, notify)
+    train_frames, val_frames, validation = validation_frames(release, names, inputs, train_frames, verify, notify)
     extra, mixed = (_base_frames(base, base_share, verify, notify) if base is not None and base_share > 0
                     else (None, None))
     if extra is not None:
@@ -358,24 +296,6 @@ def _train(release: str | Path, configs: str | tuple[str, ...], config: TrainCon
     return RunResult(Path(out), best.epoch, best.val_loss, curve, fps, sweep)
 
 
-def signal_settings(release: str | Path, frames: Frames) -> dict:
-    """What the release's frames were made with, which an online estimator must reproduce
-    and later data must match: the frame period (s), the derivative filter of q̇ and q̈ and
-    what the current columns hold (effort_quantity: "current", motor current in A, or
-    "torque", joint torque in Nm; effort: where they came from, in words)."""
-    manifest = read_manifest(release)
-    return {"period": frames.period if frames.period else 0.01,
-            "derivative": (manifest.get("converter") or {}).get("derivative", {}),
-            "effort": effort_meaning(manifest, frames.effort), "effort_quantity": frames.effort}
-
-
-def concat(a: Frames, *more: Frames) -> Frames:
-    for b in more:
-        a = Frames(np.concatenate([a.x, b.x]), np.concatenate([a.y, b.y]),
-                   np.concatenate([a.starts, b.starts[1:] + len(a)]), a.episodes + b.episodes, a.period, a.effort)
-    return a
-
-
 def _base_frames(run: Run, share: float, verify: bool, notify: Notify | None) -> tuple[Frames, dict]:
     """The first `share` of the base run's training frames (whole episodes, the last one cut
     where the share ends), and what was mixed in, said through `notify`."""
@@ -394,7 +314,7 @@ def _base_frames(run: Run, share: float, verify: bool, notify: Notify | None) ->
                    base.effort)
     total_eps = len(base.starts) - 1
     cut = n_eps - whole
-    _notify(notify, f"mixed in {end:,} of the base run's {len(base):,} training frames ({end / len(base):.0%}, "
+    notify_or_warn(notify, f"mixed in {end:,} of the base run's {len(base):,} training frames ({end / len(base):.0%}, "
                     f"--base-share {share:g}): {whole} whole episode(s)"
                     + (" and the first part of another" if cut else "")
                     + f" of its {total_eps} ({', '.join(ref['configs'])})")
