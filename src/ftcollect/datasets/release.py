@@ -232,6 +232,8 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
                                    q, qd, qdd, current, wrench, true_w)
     source = {"file": path.name, "frames": len(t), "episode": eid,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash"),
+              "description": meta.get("description") or meta.get("robot", "vs060"),
+              "tool": (meta.get("tool") or {}).get("name"),
               "ft_bias": None if bias is None else [float(b) for b in bias]}
     if salvaged is not None:
         source["salvaged"] = salvaged
