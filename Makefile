@@ -29,16 +29,18 @@ demo: $(VENV)/.installed
 		--epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256
 	$(BIN)/ftcollect train --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 --model linear \
 		--out $(DEMO)/runs/linear
-	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --model $(DEMO)/runs/linear \
+	$(BIN)/ftcollect identify --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 --out $(DEMO)/runs/gmo
+	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --model $(DEMO)/runs/linear --model $(DEMO)/runs/gmo \
 		--data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 --split test --out $(DEMO)/eval
 	$(BIN)/ftcollect finetune --from $(DEMO)/runs/mlp256 --data $(DEMO)/registry/demo/0.1.0 --configs csds_ik1 \
 		--base-share 0.2 --epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256-csds
 	$(BIN)/ftcollect finetune --from $(DEMO)/runs/linear --data $(DEMO)/registry/demo/0.1.0 --configs csds_ik1 \
 		--base-share 0.2 --out $(DEMO)/runs/linear-csds
 	$(BIN)/ftcollect evaluate --model $(DEMO)/runs/mlp256 --model $(DEMO)/runs/mlp256-csds \
-		--model $(DEMO)/runs/linear --model $(DEMO)/runs/linear-csds \
+		--model $(DEMO)/runs/linear --model $(DEMO)/runs/linear-csds --model $(DEMO)/runs/gmo \
 		--data $(DEMO)/registry/demo/0.1.0 --configs csds_ik1 --split test --out $(DEMO)/eval-csds
 	$(BIN)/ftcollect export --model $(DEMO)/runs/mlp256 --format onnx
+	$(BIN)/ftcollect export --model $(DEMO)/runs/gmo
 
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest

@@ -873,6 +873,39 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
                   verify=not no_verify, notify=_say))
 
 
+@main.command("identify")
+@click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False),
+              help="Release directory (registry/NAME/VERSION).")
+@click.option("--configs", required=True, help="Comma-separated configs, e.g. fsds_ik1.")
+@click.option("--friction", type=click.Choice(["load", "sigmoid"]), default="load", show_default=True,
+              help="sigmoid: the paper's model (Coulomb through Gaz et al.'s sigmoid, stiction with a Stribeck "
+                   "velocity, viscous); load: the same with a Coulomb term that grows with the transmitted torque.")
+@click.option("--gains", default=None,
+              help="Observer gains L (1/s) to choose from on validation, comma-separated [default: 5,10,20,30,50,80].")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Run directory to write.")
+@click.option("--overwrite", is_flag=True, help="Replace a run already in --out.")
+@_verify_option
+def identify_cmd(release, configs, friction, gains, out, overwrite, no_verify) -> None:
+    """The model-based baseline: identify the arm's base inertial parameters, each joint's
+    current-to-torque gain and friction from a release's training split (the F/T label
+    giving the external torque), choose the hyperparameters and the momentum observer's
+    gain on validation, and write a run that evaluate, export and the online Estimator take
+    like a network's."""
+    from ftcollect.dynamics.identify import IdentifyConfig, identify
+
+    options: dict[str, Any] = {"friction": friction}
+    if gains:
+        try:
+            options["gains"] = tuple(float(g) for g in gains.split(","))
+        except ValueError as exc:
+            raise click.BadParameter(f"{gains!r}: give gains in 1/s separated by commas, e.g. 10,30") from exc
+    result = identify(release, configs, IdentifyConfig(**options), out, overwrite=overwrite, verify=not no_verify,
+                      notify=_say, progress=lambda text: click.echo(f"  {text}", err=True))
+    click.echo(result.report)
+    click.echo(f"wrote {result.path} (checkpoint.json, report.md); score it with ftcollect evaluate --model "
+               f"{result.path}")
+
+
 @main.command("finetune")
 @click.option("--from", "base", required=True, type=click.Path(exists=True, file_okay=False),
               help="Run directory of the base model.")
@@ -915,10 +948,10 @@ def evaluate_cmd(models, release, configs, split, out, overwrite, no_verify) -> 
     from pathlib import Path
 
     from ftcollect.progress import Progress
-    from ftcollect.train.checkpoint import load_run
     from ftcollect.train.evaluate import evaluate, markdown, plot_episode, work, write_csv
+    from ftcollect.dynamics.run import load_any_run
 
-    runs = [load_run(m) for m in models]
+    runs = [load_any_run(m) for m in models]
     dest = Path(out) if out else runs[0].path
     there = [f for f in EVALUATION_FILES if (dest / f).exists()]
     if there and not overwrite:
@@ -940,19 +973,38 @@ def evaluate_cmd(models, release, configs, split, out, overwrite, no_verify) -> 
 
 @main.command("export")
 @click.option("--model", "run_dir", required=True, type=click.Path(exists=True, file_okay=False),
-              help="Run directory to export (what train or finetune wrote).")
-@click.option("--format", "fmt", type=click.Choice(["torchscript", "onnx"]), default="onnx", show_default=True)
+              help="Run directory to export (what train, finetune or identify wrote).")
+@click.option("--format", "fmt", type=click.Choice(["torchscript", "onnx", "json"]), default=None,
+              help="A network: onnx (the default) or torchscript; a model-based run (identify): json, its "
+                   "parameters (no torch needed to run it).")
 @click.option("--out", type=click.Path(dir_okay=False), default=None,
-              help="Artefact path ending in .onnx or .pt (default: RUN_DIR/estimator.onnx or .pt); its sidecar "
-                   "goes beside it, named after it with .json appended.")
+              help="Artefact path ending in .onnx or .pt (default: RUN_DIR/estimator.onnx or .pt; its sidecar "
+                   "goes beside it, named after it with .json appended), or .json for a model-based run "
+                   "(default: RUN_DIR/observer.json).")
 @click.option("--overwrite", is_flag=True, help="Replace an artefact (and its sidecar) already there.")
-def export_cmd(run_dir: str, fmt: str, out: str | None, overwrite: bool) -> None:
+def export_cmd(run_dir: str, fmt: str | None, out: str | None, overwrite: bool) -> None:
     """A standalone estimator (normalization inside: raw inputs in, N and Nm out)."""
+    from ftcollect.train.rundir import DYNAMICS_KINDS, read_run_meta
+
+    _, meta = read_run_meta(run_dir)
+    if (meta.get("model") or {}).get("kind") in DYNAMICS_KINDS:
+        if fmt not in (None, "json"):
+            raise click.UsageError(f"--format {fmt}: a model-based run (identify) exports its parameters: --format "
+                                   "json")
+        from ftcollect.dynamics.run import export_dynamics, load_dynamics_run
+        from pathlib import Path
+
+        path = export_dynamics(load_dynamics_run(Path(run_dir), meta), out, overwrite=overwrite)
+        click.echo(f"wrote {path}; run it with ftcollect.estimators.Estimator (no torch needed)")
+        return
+    if fmt == "json":
+        raise click.UsageError("--format json is a model-based run's (identify); a network exports as onnx or "
+                               "torchscript")
     _torch()
     from ftcollect.train.checkpoint import load_run
     from ftcollect.train.export import export, sidecar_path
 
-    path = export(load_run(run_dir), fmt, out, overwrite=overwrite)
+    path = export(load_run(run_dir), fmt or "onnx", out, overwrite=overwrite)
     click.echo(f"wrote {path} and {sidecar_path(path).name}; run it with ftcollect.estimators.Estimator")
 
 

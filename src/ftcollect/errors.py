@@ -87,6 +87,10 @@ class HardwareFault(FtcollectError):
     episode's log closed with the reason; the run does not go on to the next episode."""
 
 
+class RealtimeError(FtcollectError):
+    """The kernel refused the real-time scheduling asked for (hardware/realtime.py)."""
+
+
 class DdsError(FtcollectError):
     """ROS 2 over DDS (hardware/ros2/): a setting that is not valid (ROS_DOMAIN_ID that is not
     a domain id 0–232, a topic name that is not an absolute ROS name), or a DDS entity Cyclone
@@ -178,6 +182,10 @@ class EffortMismatchError(ReleaseError):
 # -- training and estimators -----------------------------------------------------------------
 class DataError(FtcollectError):
     """A release, config or split cannot feed training as asked."""
+
+
+class DynamicsError(FtcollectError):
+    """The model-based estimator's dynamics cannot be built or used as asked (dynamics/)."""
 
 
 class ModelConfigError(FtcollectError):

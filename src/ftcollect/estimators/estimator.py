@@ -30,7 +30,7 @@ from ftcollect.robot import EFFORT_NAMES, EFFORT_UNITS, Robot, effort_quantity_o
 
 
 
-FORMAT_OF_SUFFIX = {".onnx": "onnx", ".pt": "torchscript"}
+FORMAT_OF_SUFFIX = {".onnx": "onnx", ".pt": "torchscript", ".json": "json"}
 
 
 def read_sidecar(path: Path) -> dict[str, Any]:
@@ -41,7 +41,17 @@ def read_sidecar(path: Path) -> dict[str, Any]:
                              "(ftcollect export writes RUN/estimator.onnx or .pt)")
     fmt = FORMAT_OF_SUFFIX.get(path.suffix)
     if fmt is None:
-        raise EstimatorError(f"{path}: an estimator ends in .onnx or .pt")
+        raise EstimatorError(f"{path}: an estimator ends in .onnx or .pt (a network) or .json (the model-based "
+                             "observer)")
+    if fmt == "json":                           # the model-based artefact describes itself
+        try:
+            meta = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise EstimatorError(f"{path} is not a readable estimator ({exc}); export the run again with "
+                                 "`ftcollect export --overwrite`") from exc
+        if not isinstance(meta, dict) or meta.get("format") != "json" or "dynamics" not in meta:
+            raise EstimatorError(f"{path} is not a model-based estimator (ftcollect export of an identify run)")
+        return meta
     own, shared = path.with_name(path.name + ".json"), path.with_suffix(".json")
     for candidate in (own, shared):
         try:
@@ -79,7 +89,14 @@ class Estimator:
             self._order = np.array([groups[n.rstrip("0123456789")] + int(n[-1]) - 1 for n in self.inputs])
         except (KeyError, ValueError) as exc:
             raise EstimatorError(f"{self.path}: inputs {self.inputs} are not joint q/qd/qdd/i columns") from exc
-        self._run = self._load_onnx(threads) if self.path.suffix == ".onnx" else self._load_torchscript(threads)
+        self._observer: Any = None
+        self._run: Any = None
+        if self.path.suffix == ".json":
+            from ftcollect.dynamics.run import observer_for
+
+            self._observer = observer_for(self.meta, self.path)
+        else:
+            self._run = self._load_onnx(threads) if self.path.suffix == ".onnx" else self._load_torchscript(threads)
         self.reset()
 
     # ---- backends: one function (inputs as float32 arrays) -> outputs as arrays
@@ -136,6 +153,8 @@ class Estimator:
         # `window` frames are always one contiguous slice (no copy of the window per tick)
         self._buf = np.zeros((1, 2 * self.window, len(self.inputs)), np.float32)
         self._pos = -1
+        if self._observer is not None:
+            self._observer.reset()
 
     def features(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
         """One frame of model inputs, in training order, from raw q (rad) and currents (A; the
@@ -145,10 +164,20 @@ class Estimator:
         if q.shape != (6,) or current.shape != (6,):
             raise EstimatorError(f"step() takes 6 joint positions and 6 currents, got {q.shape} and {current.shape}")
         qd, qdd = self._diff.step(q)
-        return np.concatenate((q, qd, qdd, current))[self._order].astype(np.float32)
+        x = np.concatenate((q, qd, qdd, current))[self._order]
+        return x if self._observer is not None else x.astype(np.float32)
 
     def predict(self, x: np.ndarray) -> np.ndarray:
-        """One frame of raw model inputs (n_inputs,) -> wrench (6,): fx fy fz N, tx ty tz Nm."""
+        """One frame of raw model inputs (n_inputs,) -> wrench (6,): fx fy fz N, tx ty tz Nm.
+        The model-based observer carries its state from the last reset()."""
+        if self._observer is not None:
+            v = np.asarray(x, dtype=float).reshape(-1)
+            if v.shape[0] != len(self.inputs):
+                raise EstimatorError(f"the model takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
+                                     f"got {v.shape[0]}")
+            full = np.empty(24)
+            full[self._order] = v
+            return self._observer.step(full[0:6], full[18:24])       # its own q̇ from q (observer.py)
         x = np.asarray(x, dtype=np.float32).reshape(1, -1)
         if x.shape[1] != len(self.inputs):
             raise EstimatorError(f"the model takes {len(self.inputs)} inputs ({', '.join(self.inputs)}), "
@@ -169,4 +198,10 @@ class Estimator:
     def step(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
         """One control tick: raw joint positions (rad) and motor currents (A; or joint torques,
         Nm: effort_quantity) -> wrench."""
+        if self._observer is not None:             # no derivative filter: the observer's own q̇
+            q, current = np.asarray(q, dtype=float), np.asarray(current, dtype=float)
+            if q.shape != (6,) or current.shape != (6,):
+                raise EstimatorError(f"step() takes 6 joint positions and 6 currents, got {q.shape} and "
+                                     f"{current.shape}")
+            return self._observer.step(q, current)
         return self.predict(self.features(q, current))

@@ -21,13 +21,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ftcollect.errors import FtcollectError
+from ftcollect.errors import RealtimeError
 
 MAX_PRIORITY = 99
-
-
-class RealtimeError(FtcollectError):
-    """The kernel refused the scheduling asked for."""
 
 
 def _threads(pid: int) -> list[int]:

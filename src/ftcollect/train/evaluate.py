@@ -11,7 +11,7 @@ import csv
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -20,6 +20,7 @@ from ftcollect.datasets.registry import read_manifest
 from ftcollect.errors import TrainError
 from ftcollect.schemas.frames import AXES
 from ftcollect.train.checkpoint import Run
+from ftcollect.train.rundir import DYNAMICS_KINDS
 from ftcollect.train.data import Frames, has_split, load, parse_configs, window_ends
 from ftcollect.train.models import LSTMNet
 
@@ -36,10 +37,16 @@ class Score:
 Counter = Callable[[int], None]
 
 
-def predict(run: Run, frames: Frames, batch_size: int = 8192, progress: Counter | None = None
+def predict(run: Any, frames: Frames, batch_size: int = 8192, progress: Counter | None = None
             ) -> tuple[np.ndarray, np.ndarray]:
     """(indices, wrench estimates) over the frames `run` can estimate; `progress(n)` after
-    each batch, n frames of `frames` done (len(frames) in all)."""
+    each batch, n frames of `frames` done (len(frames) in all). A model-based run
+    (dynamics/run.py) runs its observer through each episode."""
+    if run.config.kind in DYNAMICS_KINDS:
+        out = run.predict(frames)
+        if progress:
+            progress(len(frames))
+        return out
     ends = window_ends(frames, run.config.window)
     x = torch.from_numpy(frames.x)
     offsets = torch.arange(-(run.config.window - 1), 1)
@@ -77,12 +84,13 @@ def rmse(estimate: np.ndarray, measured: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((estimate - measured.astype(np.float64)) ** 2, axis=0))
 
 
-def passes(runs: list[Run]) -> int:
-    """How many times evaluate runs over the split's frames: once per model, twice for an LSTM."""
-    return sum(2 if r.config.kind == "lstm" else 1 for r in runs)
+def passes(runs: list[Any]) -> int:
+    """How many times evaluate runs over the split's frames: once per model, twice for an
+    LSTM (windows, and online) and a model-based run (the GMO, and inverse dynamics)."""
+    return sum(2 if r.config.kind == "lstm" or r.config.kind in DYNAMICS_KINDS else 1 for r in runs)
 
 
-def work(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], split: str = "test") -> int:
+def work(runs: list[Any], release: str | Path, configs: str | tuple[str, ...], split: str = "test") -> int:
     """The frames `evaluate` will count through `progress`: the split's frames (from the
     manifest) times `passes`; 0 when the manifest does not say."""
     frames = read_manifest(release).get("frames", {})
@@ -90,10 +98,11 @@ def work(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], s
     return n * passes(runs)
 
 
-def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...], split: str = "test", *,
+def evaluate(runs: list[Any], release: str | Path, configs: str | tuple[str, ...], split: str = "test", *,
              verify: bool = True, progress: Counter | None = None
              ) -> tuple[list[Score], dict[str, tuple[np.ndarray, np.ndarray]], Frames]:
-    """Score `runs` on `split` of `configs`, beside the mean predictor. Every run must have
+    """Score `runs` (networks' Run, model-based DynamicsRun) on `split` of `configs`,
+    beside the mean predictor. Every run must have
     been trained on data made like this release's (Run.check_release, Run.check_data); with
     `verify` every file read is checked against the manifest's checksums. `progress(n)`:
     n more frames scored, `work(...)` in all."""
@@ -112,10 +121,11 @@ def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...
         run.check_data(release, frames)
     # the mean predictor: the mean wrench of the training split of the configs evaluated
     # (for a fine-tuned model that is not the base model's training mean)
-    if all(has_split(release, c, "train") for c in names):
+    networks = [r for r in runs if r.config.kind not in DYNAMICS_KINDS]
+    if all(has_split(release, c, "train") for c in names) or not networks:
         baseline = load(release, names, "train", inputs, verify=verify).y.astype(np.float64).mean(axis=0)
     else:
-        baseline = runs[0].normalization.y_mean
+        baseline = networks[0].normalization.y_mean
     scores = [Score("mean of training split", rmse(np.broadcast_to(baseline, frames.y.shape), frames.y),
                     len(frames))]
     estimates = {}
@@ -123,6 +133,13 @@ def evaluate(runs: list[Run], release: str | Path, configs: str | tuple[str, ...
         idx, est = predict(run, frames, progress=progress)
         scores.append(Score(run.label, rmse(est, frames.y[idx]), len(idx)))
         estimates[run.label] = (idx, est)
+        if run.config.kind in DYNAMICS_KINDS:
+            idx, est = run.predict_inverse_dynamics(frames)
+            if progress:
+                progress(len(frames))
+            label = f"inverse dynamics, {run.config.label.split(', ', 1)[-1]} ({run.path.name})"
+            scores.append(Score(label, rmse(est, frames.y[idx]), len(idx)))
+            estimates[label] = (idx, est)
         if run.config.kind == "lstm":
             idx, est = predict_carried(run, frames, progress)
             label = f"{run.label}, state carried"

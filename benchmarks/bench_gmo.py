@@ -1,0 +1,119 @@
+"""The model-based baseline against the networks, as the paper's Table II (free motion), and
+its speed: identification of `--minutes` of data, and one observer step.
+
+`--minutes` (30) of simulated fsds in IK class 1 (seed 7, 60 s episodes, two workers), one
+release (80/10/10 by episode). On it: `ftcollect identify` with the load-dependent friction
+and with the paper's sigmoid friction (each timed), the MLP 1024 (batch 1024, early
+stopping) and the linear model; all scored on the test split beside the mean of the
+training split, in one table. The GMO beside its own inverse-dynamics estimate. Then the
+observer's step, timed alone and inside the online Estimator, over the test split's
+frames.
+
+    python benchmarks/bench_gmo.py [--minutes 30] [--seed 7] [--epochs 30] [--out gmo-study]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ftcollect.collect.fsds import FsdsConfig, collect_fsds
+from ftcollect.datasets.release import convert
+from ftcollect.dynamics.identify import IdentifyConfig, identify
+from ftcollect.dynamics.run import export_dynamics, load_any_run
+from ftcollect.estimators import Estimator
+from ftcollect.sim.backend import sim_backend
+from ftcollect.train.data import load
+from ftcollect.train.evaluate import evaluate
+from ftcollect.train.models import ModelConfig
+from ftcollect.train.trainer import TrainConfig, train
+
+from results import Report
+
+PAPER = (("paper's real VS060: NN (Table II)", "2.17 / 2.22 / 2.28"),
+         ("paper's real VS060: GMO (Table II)", "5.22 / 4.12 / 5.62"))
+
+
+def main() -> None:
+    report = Report("bench_gmo")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--patience", type=int, default=5)
+    ap.add_argument("--out", default="gmo-study")
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    out = Path(args.out)
+    release = out / "registry" / "fsds" / "1.0.0"
+    if not release.exists():
+        t0 = time.perf_counter()
+        collect_fsds(FsdsConfig(ik_class=1, frames=int(args.minutes * 6000), seed=args.seed), out / "logs",
+                     sim_backend, workers=2)
+        convert([out / "logs"], "fsds", "1.0.0", out / "registry")
+        report.print(f"collected and converted {args.minutes:g} min of fsds (seed {args.seed}) in "
+                     f"{time.perf_counter() - t0:.0f} s", flush=True)
+    runs, timing = [], {}
+    for friction in ("load", "sigmoid"):
+        t0 = time.perf_counter()
+        result = identify(release, "fsds_ik1", IdentifyConfig(friction=friction), out / "runs" / f"gmo_{friction}",
+                          overwrite=True)
+        timing[friction] = time.perf_counter() - t0
+        report.print(f"identify, {friction} friction: {timing[friction]:.1f} s for {result.meta['frames']['train']:,} "
+                     f"training + {result.meta['frames']['validation']:,} validation frames; gain "
+                     f"{result.gain:g} 1/s; k_t {np.round(result.fit.gains, 3)}", flush=True)
+        runs.append(load_any_run(result.path))
+    for kind in ("mlp", "linear"):
+        model = ModelConfig("mlp", 1024) if kind == "mlp" else ModelConfig.of("linear")
+        config = TrainConfig(model, epochs=args.epochs, batch_size=1024, patience=args.patience, seed=0, device="cpu")
+        t0 = time.perf_counter()
+        trained = train(release, "fsds_ik1", config, out / "runs" / kind, overwrite=True)
+        report.print(f"train {model.label}: {time.perf_counter() - t0:.0f} s (best epoch {trained.best_epoch})",
+                     flush=True)
+        runs.append(load_any_run(trained.run_dir))
+    scores, _, frames = evaluate(runs, release, "fsds_ik1", "test")
+    report.print("")
+    report.print(f"Test split: {len(frames):,} frames. RMSE per axis (N, N, N, Nm, Nm, Nm):")
+    report.print("")
+    report.print("| estimator | Fx | Fy | Fz | Tx | Ty | Tz |")
+    report.print("|---|---:|---:|---:|---:|---:|---:|")
+    for s in scores:
+        report.print(f"| {s.label} | " + " | ".join(f"{v:.2f}" for v in s.rmse) + " |")
+    for label, forces in PAPER:
+        report.print(f"| {label} | " + " | ".join(forces.split(" / ")) + " | | | |")
+
+    # speed: the observer's step alone, and the online Estimator's (derivative filter included)
+    run = runs[0]
+    artefact = export_dynamics(run, out / "observer.json", overwrite=True)
+    estimator = Estimator(artefact)
+    col = {n: k for k, n in enumerate(run.inputs)}
+    x = frames.x.astype(np.float64)
+    q = x[:, [col[f"q{j}"] for j in range(1, 7)]]
+    i = x[:, [col[f"i{j}"] for j in range(1, 7)]]
+    n = min(len(q), 20000)
+    observer = run.observer()
+    step_s, est_s = [], []
+    for k in range(n):
+        t0 = time.perf_counter()
+        observer.step(q[k], i[k])
+        t1 = time.perf_counter()
+        estimator.step(q[k], i[k])
+        t2 = time.perf_counter()
+        step_s.append(t1 - t0)
+        est_s.append(t2 - t1)
+    a, b = np.asarray(step_s) * 1e6, np.asarray(est_s) * 1e6
+    report.print("")
+    report.print(f"observer step over {n:,} frames: p50 {np.percentile(a, 50):.1f} µs, p99 {np.percentile(a, 99):.1f} "
+                 f"µs (target ≤ 30 µs); the online Estimator's step: p50 "
+                 f"{np.percentile(b, 50):.1f} µs, p99 {np.percentile(b, 99):.1f} µs")
+    report.print(f"identification of {args.minutes:g} min: {timing['load']:.1f} s (load-dependent friction), "
+                 f"{timing['sigmoid']:.1f} s (sigmoid) (target ≤ 30 s)")
+    report.save()
+
+
+if __name__ == "__main__":
+    main()
