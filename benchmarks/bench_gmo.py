@@ -95,21 +95,38 @@ def main() -> None:
     q = x[:, [col[f"q{j}"] for j in range(1, 7)]]
     i = x[:, [col[f"i{j}"] for j in range(1, 7)]]
     n = min(len(q), 20000)
-    observer = run.observer()
-    step_s, est_s = [], []
+    # each timed alone over the frames, three passes in turn after one untimed (the first
+    # pass over fresh data runs up to twice as slow), per-step times pooled; the VM's speed
+    # drifts: a fixed numpy call beside them says how fast it was
+    warm = run.observer()
     for k in range(n):
-        t0 = time.perf_counter()
-        observer.step(q[k], i[k])
-        t1 = time.perf_counter()
+        warm.step(q[k], i[k])
         estimator.step(q[k], i[k])
-        t2 = time.perf_counter()
-        step_s.append(t1 - t0)
-        est_s.append(t2 - t1)
+    step_s: list[float] = []
+    est_s: list[float] = []
+    reference = []
+    for _ in range(3):
+        observer = run.observer()
+        for k in range(n):
+            t0 = time.perf_counter()
+            observer.step(q[k], i[k])
+            step_s.append(time.perf_counter() - t0)
+        estimator.reset()
+        for k in range(n):
+            t0 = time.perf_counter()
+            estimator.step(q[k], i[k])
+            est_s.append(time.perf_counter() - t0)
+        v = np.zeros(6)
+        t0 = time.perf_counter()
+        for _ in range(20000):
+            v + v
+        reference.append((time.perf_counter() - t0) / 20000)
     a, b = np.asarray(step_s) * 1e6, np.asarray(est_s) * 1e6
     report.print("")
-    report.print(f"observer step over {n:,} frames: p50 {np.percentile(a, 50):.1f} µs, p99 {np.percentile(a, 99):.1f} "
-                 f"µs (target ≤ 30 µs); the online Estimator's step: p50 "
-                 f"{np.percentile(b, 50):.1f} µs, p99 {np.percentile(b, 99):.1f} µs")
+    report.print(f"observer step, {n:,} frames x 3 passes: p50 {np.percentile(a, 50):.1f} µs, p99 "
+                 f"{np.percentile(a, 99):.1f} µs (target ≤ 30 µs); the online Estimator's step: p50 "
+                 f"{np.percentile(b, 50):.1f} µs, p99 {np.percentile(b, 99):.1f} µs; a numpy add of six floats "
+                 f"meanwhile {np.median(reference) * 1e6:.2f} µs (the machine's speed)")
     report.print(f"identification of {args.minutes:g} min: {timing['load']:.1f} s (load-dependent friction), "
                  f"{timing['sigmoid']:.1f} s (sigmoid) (target ≤ 30 s)")
     report.save()

@@ -882,10 +882,12 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
                    "velocity, viscous); load: the same with a Coulomb term that grows with the transmitted torque.")
 @click.option("--gains", default=None,
               help="Observer gains L (1/s) to choose from on validation, comma-separated [default: 5,10,20,30,50,80].")
+@click.option("--unconstrained", is_flag=True,
+              help="Do not hold the base parameters that are one mass, principal moment or armature alone at >= 0.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Run directory to write.")
 @click.option("--overwrite", is_flag=True, help="Replace a run already in --out.")
 @_verify_option
-def identify_cmd(release, configs, friction, gains, out, overwrite, no_verify) -> None:
+def identify_cmd(release, configs, friction, gains, unconstrained, out, overwrite, no_verify) -> None:
     """The model-based baseline: identify the arm's base inertial parameters, each joint's
     current-to-torque gain and friction from a release's training split (the F/T label
     giving the external torque), choose the hyperparameters and the momentum observer's
@@ -893,7 +895,7 @@ def identify_cmd(release, configs, friction, gains, out, overwrite, no_verify) -
     like a network's."""
     from ftcollect.dynamics.identify import IdentifyConfig, identify
 
-    options: dict[str, Any] = {"friction": friction}
+    options: dict[str, Any] = {"friction": friction, "consistent": not unconstrained}
     if gains:
         try:
             options["gains"] = tuple(float(g) for g in gains.split(","))

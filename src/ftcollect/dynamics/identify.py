@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+import scipy.linalg
+from scipy.optimize import lsq_linear
 from scipy.signal import butter, sosfiltfilt
 
 from ftcollect.datasets.registry import read_manifest
@@ -62,6 +64,7 @@ class IdentifyConfig:
     stribeck_velocity: tuple[float, ...] = (0.03, 0.1, 0.3)            # v_S, rad/s
     prior: tuple[float, ...] = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)           # λ, relative to the normal matrix
     gains: tuple[float, ...] = (5.0, 10.0, 20.0, 30.0, 50.0, 80.0)     # L, 1/s
+    consistent: bool = True                 # hold the sign-bounded base parameters >= 0 (model.py)
     description: str | None = None          # the robot description; None: the release's
     tool: str | None = "release"            # the tool; "release": the release's
 
@@ -140,6 +143,7 @@ class Fit:
     friction: Friction
     prior: float
     residual_rms: np.ndarray           # per joint, Nm, on the training split
+    held: tuple[str, ...] = ()         # base parameters held at their bound (0), with the free fit's value
     score: float = math.inf            # validation: residual_score
     validation_rms: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
@@ -160,7 +164,8 @@ class Problem:
         self.it = np.einsum("nj,nj->j", i, t)
         self.tt = np.einsum("nj,nj->j", t, t)
 
-    def solve(self, friction: Friction, prior: float, servo: np.ndarray | None) -> Fit:
+    def solve(self, friction: Friction, prior: float, servo: np.ndarray | None,
+              bounded: np.ndarray | None = None) -> Fit:
         """The parameters for one friction model's hyperparameters and prior weight
         (`servo`: τ_s for the load column), the error taken in the measured current.
 
@@ -171,7 +176,8 @@ class Problem:
         the paper's current-level identification (its eq. 3) — β and f by weighted least
         squares given k (the current's error scaled by k on the left), then each 1/k_j by
         regressing i_j on the model torque — until k settles. Every sum comes from the
-        per-joint blocks: no pass over the frames inside the iteration."""
+        per-joint blocks: no pass over the frames inside the iteration. `bounded`: indices
+        of β held >= 0 (bounded least squares in the β, f step)."""
         d, r = self.data, self.r
         Phi = friction.regressor(d.qd, servo)                    # (n, 6, nf)
         nf = Phi.shape[2]
@@ -229,6 +235,8 @@ class Problem:
                 h[fj] += w2 * (k[j] * ip[j] + pt[j])
             ridge(G, h)
             u = solve(G, h)
+            if bounded is not None and len(bounded) and (u[bounded] < 0).any():
+                u = solve_bounded(G, h, bounded)
             beta = u[:r]
             # 1/k_j given β, f: i_j against the model torque y_j = Y_j β + Φ_j f_j − τ_j
             before = k.copy()
@@ -245,6 +253,18 @@ class Problem:
                 break
         values = np.stack([u[fcols[j]] for j in range(6)])
         return Fit(beta.copy(), k.copy(), friction.with_values(values), prior, np.abs(k) * sigma)
+
+
+def solve_bounded(G: np.ndarray, h: np.ndarray, bounded: np.ndarray) -> np.ndarray:
+    """min ½ uᵀGu − hᵀu with u[bounded] >= 0: as least squares ‖R u − c‖² (G = RᵀR, c = R⁻ᵀh,
+    columns scaled), by bounded-variable least squares."""
+    scale = np.sqrt(np.maximum(np.diag(G), 1e-300))
+    Gs = G / np.outer(scale, scale)
+    R = scipy.linalg.cholesky(Gs + 1e-12 * np.eye(len(G)))
+    c = scipy.linalg.solve_triangular(R, h / scale, trans="T")
+    lower = np.full(len(G), -np.inf)
+    lower[bounded] = 0.0
+    return lsq_linear(R, c, bounds=(lower, np.inf), method="bvls").x / scale
 
 
 def predicted_external(fit: Fit, data: Arrays) -> np.ndarray:
@@ -344,11 +364,11 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
         f"({time.perf_counter() - begin:.1f} s)")
     problem = Problem(train, base, cad_beta)
     val_maps = wrench_maps(val.J)
-    def fit_one(steep: float, vs: float, prior: float) -> Fit:
-        fit = problem.solve(Friction("sigmoid", steep, vs), prior, None)
+    def fit_one(steep: float, vs: float, prior: float, bounded: np.ndarray | None = None) -> Fit:
+        fit = problem.solve(Friction("sigmoid", steep, vs), prior, None, bounded)
         for _ in range(LOAD_PASSES if config.friction == "load" else 0):
             servo = train.Y @ fit.beta - train.external
-            fit = problem.solve(Friction(config.friction, steep, vs), prior, servo)
+            fit = problem.solve(Friction(config.friction, steep, vs), prior, servo, bounded)
         fit.score = residual_score(fit, val_offline, torque_scale)
         estimate = np.einsum("nij,nj->ni", val_maps, predicted_external(fit, val))
         fit.validation_rms = wrench_score(estimate, val.wrench)[1]
@@ -363,6 +383,14 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
                + [min(shapes, key=lambda f: f.score)], key=lambda f: f.score)
     say(f"least squares over {len(shapes)} friction shapes and {len(priors)} prior weights "
         f"({time.perf_counter() - begin:.1f} s)")
+    signed = base.sign_bounded()
+    if config.consistent and (best.beta[signed] < 0).any():
+        free = best
+        best = fit_one(free.friction.steepness, free.friction.stribeck_velocity, free.prior, signed)
+        labels = base.labels()
+        best.held = tuple(f"{labels[k]} (free fit: {free.beta[k]:.3g})" for k in signed
+                          if free.beta[k] < 0 and best.beta[k] <= 1e-12)
+        say(f"held at >= 0: {', '.join(best.held)}")
     theta = base.lift(best.beta, dynamics.cad)
     try:
         identified = dynamics.with_parameters(theta)
@@ -388,6 +416,7 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
         "signals": signal_settings(release, train_frames),
         "robot": {"description": description, "tool": tool, "model_hash": robot.model_hash},
         "metrics": {"validation_wrench_rmse": best.validation_rms.tolist(),
+                    "held_at_bound": list(best.held),
                     "validation_score": best.score,
                     "residual_rms_nm": best.residual_rms.tolist(),
                     "condition_number": condition,

@@ -63,6 +63,19 @@ class BaseParameters:
         theta[self.independent] = beta - self.K @ reference[self.dependent]
         return theta
 
+    def sign_bounded(self) -> np.ndarray:
+        """Indices of the base parameters that are one physical parameter alone (nothing
+        absorbed) and must be >= 0: a mass, a principal moment of inertia, an armature. The
+        identification holds these at >= 0: physical consistency where the base parameters
+        let it be enforced (a combination's sign says nothing)."""
+        out = []
+        for row, col in enumerate(self.independent):
+            alone = not np.any(np.abs(self.K[row]) > 1e-9)
+            name = self.names[col].rstrip("0123456789")
+            if alone and name in ("m", "Ixx", "Iyy", "Izz", "Ia"):
+                out.append(row)
+        return np.asarray(out, dtype=int)
+
     def labels(self, limit: int = 4) -> tuple[str, ...]:
         """Each base parameter in words: its kept parameter and what it absorbs, e.g.
         'Izz2 + Iyy3 + 0.16 m3 + …'."""

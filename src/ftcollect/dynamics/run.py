@@ -170,7 +170,10 @@ def describe_fit(fit: Any, theta: np.ndarray, cad: np.ndarray, base: BaseParamet
               "## Base parameters: identified and CAD (the MJCF's)", ""]
     rows = [[label, f"{c:.5g}", f"{b:.5g}"] for label, c, b in zip(base.labels(), cad_beta, fit.beta)]
     lines += _table(["base parameter", "CAD", "identified"], rows)
-    lines += ["", "Physically consistent (every link a body, every armature >= 0): "
+    lines += ["", "Held at >= 0 (a base parameter that is one mass, principal moment or armature alone): "
+              + ("; ".join(fit.held) if fit.held else "none needed"),
+              "", "Physically consistent (every link a body, every armature >= 0, with the parameters the "
+              "torques do not show at their CAD values): "
               + ("yes" if not inconsistent else "no — " + "; ".join(inconsistent)), "",
               "## Observer gain on validation (mean over axes of wrench RMSE / label std)", ""]
     lines += _table(["L 1/s", "score"], [[k, f"{v:.4f}"] for k, v in gain_scores.items()])
