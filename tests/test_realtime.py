@@ -81,3 +81,17 @@ def test_serve_sim_runs_its_emulators_real_time_and_a_simulated_recipe_refuses_t
     r = subprocess.run([exe, "fsds", "--ik-class", "1", "--rt-priority", "5", "--out", "x"], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and "--rt-priority is for a real arm" in r.stderr
+
+
+def test_the_heap_frozen_for_a_run_is_out_of_the_collectors_reach_until_thawed():
+    import gc
+
+    from ftcollect.hardware.realtime import freeze_heap, thaw_heap
+
+    before = gc.get_freeze_count()
+    freeze_heap()
+    try:
+        assert gc.get_freeze_count() > max(before, 1000)      # the libraries' objects, all of them
+    finally:
+        thaw_heap()
+    assert gc.get_freeze_count() == 0

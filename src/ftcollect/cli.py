@@ -608,6 +608,9 @@ def serve_sim(protocols: tuple[str, ...], ros2_rate: float, host: str, port: int
 
             server = stack.enter_context(FT300Emulator(source.wrench, rate=rate or 100.0))
             lines.append(f"the F/T sensor as a Robotiq FT 300 on serial port {server.port} (--ft robotiq://{server.port})")
+        from ftcollect.hardware.realtime import freeze_heap
+
+        freeze_heap()          # the controller's clock is not held by a full collection (hardware/realtime.py)
         for line in lines:
             click.echo(f"serving {line}")
         click.echo("simulated, in real time; " + (f"for {seconds:g} s" if seconds else "Ctrl-C stops"))

@@ -9,6 +9,14 @@ permission through `rtprio` in /etc/security/limits.conf, or CAP_SYS_NICE). `--r
 50` does the same for ftcollect's loop on a real arm and for `serve-sim`'s controller (a real
 RC8 has a real-time CPU of its own; the emulator is a process on the lab PC).
 
+A scheduler does not stop the interpreter itself: Python's cyclic garbage collector
+traverses every tracked object when it collects the oldest generation, all threads held
+meanwhile, and with MuJoCo, Pinocchio and a network loaded that is tens of milliseconds
+(27 ms measured in serve-sim, several controller cycles). `freeze_heap` collects once and
+moves every object then alive out of the collector's reach (gc.freeze, Python 3.7+: what
+the run allocates is still collected, and young collections stay short); the drivers call
+it as they connect, before slave mode or the stream starts, and `thaw_heap` as they close.
+
 Linux schedules threads, not processes: `set_priority` changes every thread the process has
 now, and the threads it starts afterwards inherit the policy. Priority 0 is the normal
 scheduler (`SCHED_OTHER`). The kernel's real-time throttling (95 % of each second by
@@ -18,6 +26,7 @@ locking the machine; ftcollect's real-time threads block on their sockets betwee
 
 from __future__ import annotations
 
+import gc
 import os
 from pathlib import Path
 
@@ -68,3 +77,15 @@ def current(pid: int = 0) -> str:
     if policy in (os.SCHED_FIFO, os.SCHED_RR):
         return f"{'SCHED_FIFO' if policy == os.SCHED_FIFO else 'SCHED_RR'} {os.sched_getparam(pid).sched_priority}"
     return "SCHED_OTHER"
+
+
+def freeze_heap() -> None:
+    """Collect, then keep every object now alive out of later collections (gc.freeze), so
+    that no collection during the real-time run traverses the libraries' heaps."""
+    gc.collect()
+    gc.freeze()
+
+
+def thaw_heap() -> None:
+    """Undo freeze_heap (gc.unfreeze): the frozen objects are collected again as usual."""
+    gc.unfreeze()

@@ -154,6 +154,7 @@ class BcapRobot(StopsOnExit):
             if self.sensor is not None:
                 self.sensor.open()
                 self._description["ft_sensor"] = self.sensor.description()
+            realtime.freeze_heap()          # no full collection inside the cycles (realtime.py)
             slave.enter(MODE_2_J, joints=self._n)
             self._connected = True
             self._command = q0.copy()
@@ -367,6 +368,7 @@ class BcapRobot(StopsOnExit):
         self._robot = self._controller = None
         client.close()
         sys.setswitchinterval(self._switch_interval)
+        realtime.thaw_heap()
         if self.sensor is not None:
             attempt("stopped the F/T stream", self.sensor.close)
         if failures and stop_motion:

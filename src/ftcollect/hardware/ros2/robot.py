@@ -237,6 +237,7 @@ class Ros2Robot(StopsOnExit):
         self._deadline = self._last_sent = time.monotonic()
         self._deadline += self.control_period
         self._holding, self._handed = [], []
+        realtime.freeze_heap()                  # no full collection inside the cycles (realtime.py)
         self._connected = True
         self._start_holder(self._hold, "ros2-hold")
 
@@ -253,6 +254,7 @@ class Ros2Robot(StopsOnExit):
         finally:
             self._participant.close()
             sys.setswitchinterval(self._switch_interval)
+            realtime.thaw_heap()
 
     def pause(self) -> None:
         """The recipe stops stepping for now (robot.Streaming). Once a period's deadline passes
