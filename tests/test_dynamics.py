@@ -24,7 +24,7 @@ from ftcollect.dynamics.identify import Arrays, IdentifyConfig, Problem, identif
 from ftcollect.dynamics.model import ArmDynamics, physically_consistent
 from ftcollect.dynamics.observer import MomentumObserver, wrench_map
 from ftcollect.dynamics.run import load_any_run
-from ftcollect.estimators import Estimator
+from ftcollect.estimators import Estimator, EstimatorWrenchSource
 from ftcollect.robots import RobotModel, SceneConfig
 from ftcollect.robots.scene import description_path
 from ftcollect.sim.backend import sim_backend
@@ -297,6 +297,14 @@ def test_evaluate_scores_the_gmo_beside_the_mean_and_the_online_estimator_gives_
         for k in range(a, b):
             online[k] = est.step(q[k], i[k])
     np.testing.assert_allclose(online, batch, rtol=0, atol=1e-9)
+    # sensorless force control takes it as it takes a network: checked against the robot's effort
+    model, robot, _ = sim_backend(SceneConfig(tool="sphere50"), seed=1, control_period=0.01)
+    with robot:
+        source = EstimatorWrenchSource(Estimator(identified.path / "observer.json"), robot)
+        for _ in range(3):
+            robot.step()
+            w = source.wrench(robot.read_state(), np.eye(3))
+    assert w.shape == (6,) and np.isfinite(w).all()
 
 
 def test_the_cli_identifies_evaluates_beside_a_network_and_exports_without_torch(ideal, tmp_path):
