@@ -133,6 +133,9 @@ class BcapRobot(StopsOnExit):
         # of a cycle; at 1 ms it waits at most that
         self._switch_interval = sys.getswitchinterval()
         sys.setswitchinterval(min(self._switch_interval, SWITCH_INTERVAL))
+        # no full collection inside the cycles (realtime.py); first, while no stream runs
+        # whose samples a long collection would age
+        realtime.freeze_heap()
         try:
             c.connect()
             c.service_start()
@@ -154,7 +157,6 @@ class BcapRobot(StopsOnExit):
             if self.sensor is not None:
                 self.sensor.open()
                 self._description["ft_sensor"] = self.sensor.description()
-            realtime.freeze_heap()          # no full collection inside the cycles (realtime.py)
             slave.enter(MODE_2_J, joints=self._n)
             self._connected = True
             self._command = q0.copy()

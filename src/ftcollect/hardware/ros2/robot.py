@@ -193,6 +193,9 @@ class Ros2Robot(StopsOnExit):
             return
         f = self.file
         joints = set(f.joints)
+        # no full collection inside the cycles (realtime.py); first, while no stream runs
+        # whose samples a long collection would age
+        realtime.freeze_heap()
         p = self._participant.open()
         # the DDS readers and the holder are Python threads: with the default 5 ms switch
         # interval one waits up to 5 ms for the interpreter while the recipe plans, more than
@@ -228,6 +231,7 @@ class Ros2Robot(StopsOnExit):
         except BaseException:
             self._participant.close()
             sys.setswitchinterval(self._switch_interval)
+            realtime.thaw_heap()
             raise
         self._command = self._previous = self._state.position.copy()
         self._pending = self._recipe_setpoint = self._command
@@ -237,7 +241,6 @@ class Ros2Robot(StopsOnExit):
         self._deadline = self._last_sent = time.monotonic()
         self._deadline += self.control_period
         self._holding, self._handed = [], []
-        realtime.freeze_heap()                  # no full collection inside the cycles (realtime.py)
         self._connected = True
         self._start_holder(self._hold, "ros2-hold")
 
