@@ -22,7 +22,7 @@ from ftcollect.datasets.release import convert
 from ftcollect.dynamics.friction import Friction
 from ftcollect.dynamics.identify import Arrays, IdentifyConfig, Problem, identify
 from ftcollect.dynamics.model import ArmDynamics, physically_consistent
-from ftcollect.dynamics.observer import MomentumObserver, wrench_map
+from ftcollect.dynamics.observer import MomentumObserver, external_torques, wrench_map
 from ftcollect.dynamics.run import load_any_run
 from ftcollect.estimators import Estimator, EstimatorWrenchSource
 from ftcollect.robots import RobotModel, SceneConfig
@@ -144,8 +144,6 @@ def test_friction_inverts_to_the_transmitted_torque():
     servo = rng.normal(scale=20.0, size=(200, 6))
     motor = servo + (f.regressor(qd, servo) * f.values()).sum(-1)
     np.testing.assert_allclose(f.servo_torque(qd, motor), servo, atol=1e-9)
-    for k in range(5):
-        np.testing.assert_allclose(f.servo_torque_floats(qd[k].tolist(), motor[k].tolist()), servo[k], atol=1e-12)
 
 
 def test_least_squares_recovers_the_parameters_of_data_made_from_the_model(arm):
@@ -275,6 +273,26 @@ def test_the_observer_recovers_a_constant_force_within_the_current_noise(ideal):
     error = np.abs(np.mean(errors, axis=0))
     assert (error[:3] < np.maximum(bound[:3], 0.3)).all(), (error, bound)
     assert np.abs(np.mean(errors, axis=0)[:3]).max() < 1.0
+
+
+def test_the_observers_float_step_is_its_array_recursion(ideal, identified):
+    """MomentumObserver.step (Python floats, online) and external_torques (arrays, the
+    identification's gain search) compute the same r on the same frames, friction included."""
+    _, _, release = ideal
+    run = load_any_run(identified.path)
+    frames = load(release, ("fsds_ik1",), "validation", run.inputs)
+    c = run._columns(frames)
+    n = min(len(frames), 1500)
+    starts = np.array([0, n])
+    reference, _ = external_torques(run.dynamics, run.gains, run.friction, c["q"][:n], c["i"][:n], starts,
+                                    run.period, (run.config.observer_gain,))
+    observer = run.observer()
+    online = np.empty((n, 6))
+    for k in range(n):
+        observer.step(c["q"][k], c["i"][k])
+        online[k] = observer.external
+    assert np.abs(reference[0]).max() > 1.0                      # pushes: the torques are not all zero
+    np.testing.assert_allclose(online, reference[0], rtol=0, atol=1e-9)
 
 
 def test_evaluate_scores_the_gmo_beside_the_mean_and_the_online_estimator_gives_the_same(ideal, identified):

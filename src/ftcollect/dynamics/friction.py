@@ -22,7 +22,6 @@ measured current: the momentum observer needs only τ_s = k_t i − τ_f, and wi
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -94,25 +93,11 @@ class Friction:
     rows: list = field(init=False, repr=False, compare=False)     # (C_C, C_S, C_V, c_0, μ_L) per joint, floats
 
     def __post_init__(self) -> None:
-        # the per-joint parameters as float rows, once: the observer's step reads them every period
+        # the per-joint parameters as float rows, once: the observer's step (observer.py)
+        # computes servo_torque from them in floats every period
         rows = list(zip(self.coulomb.tolist(), self.stiction.tolist(), self.viscous.tolist(), self.offset.tolist(),
                         (self.load if self.kind == "load" else np.zeros(len(self.coulomb))).tolist()))
         object.__setattr__(self, "rows", rows)
-
-    def servo_torque_floats(self, qd: list[float], motor: list[float]) -> list[float]:
-        """servo_torque for one frame in Python floats (the observer's per-period path; the
-        tests hold the two equal)."""
-        half, inv_v = 0.5 * self.steepness, 1.0 / self.stribeck_velocity
-        tanh, exp = math.tanh, math.exp
-        out = []
-        for v, m, (cc, cs, cv, c0, mu) in zip(qd, motor, self.rows):
-            s = tanh(half * v)
-            u = v * inv_v
-            x = m - ((cc + cs * exp(-u * u)) * s + cv * v + c0)
-            if mu and x:
-                x = x / (1.0 + mu * s) if x > 0.0 else x / (1.0 - mu * s)
-            out.append(x)
-        return out
 
     def as_dict(self) -> dict:
         out: dict = {"kind": self.kind, "steepness": self.steepness, "stribeck_velocity": self.stribeck_velocity}

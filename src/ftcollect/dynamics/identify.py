@@ -43,7 +43,7 @@ from ftcollect.datasets.registry import read_manifest
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.dynamics.friction import KINDS, Friction
 from ftcollect.dynamics.model import ArmDynamics, BaseParameters, DynamicsError, physically_consistent
-from ftcollect.dynamics.observer import MomentumObserver, first_differences, wrench_maps
+from ftcollect.dynamics.observer import external_torques, wrench_maps
 from ftcollect.errors import DataError
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
@@ -431,25 +431,8 @@ def _choose_gain(dynamics: ArmDynamics, fit: Fit, val: Arrays, period: float, ga
                  ) -> tuple[float, dict[str, float]]:
     """The observer gain of `gains` whose wrench error on the validation split is least,
     with each one's score; the observer runs every gain at once over the episodes."""
-    n = len(val)
-    qd = first_differences(val.q, val.starts, period)             # the observer's own q̇
-    first = np.zeros(n, dtype=bool)
-    first[val.starts[:-1]] = True
-    terms = [dynamics.observer_terms(val.q[k], qd[k], None if first[k] else val.q[k - 1], period) for k in range(n)]
-    p = np.array([t[0] for t in terms])
-    bias = np.array([t[1] for t in terms])
-    maps = wrench_maps(np.array([t[2] for t in terms]))
-    servo = fit.friction.servo_torque(qd, fit.gains * val.current)
-    L = np.asarray(gains, dtype=float)[:, None]
-    r_all = np.empty((len(gains), n, 6))
-    for a, b in zip(val.starts[:-1], val.starts[1:]):
-        a, b = int(a), int(b)
-        integral = np.zeros((len(gains), 6))
-        r = np.zeros((len(gains), 6))
-        for k in range(a, b):
-            integral += period * (servo[k] + bias[k] + r)
-            r = L * (p[k] - p[a] - integral)
-            r_all[:, k] = r
+    r_all, maps = external_torques(dynamics, fit.gains, fit.friction, val.q, val.current, val.starts, period,
+                                   gains)
     scores = {}
     for g, r in zip(gains, r_all):
         scores[f"{g:g}"] = wrench_score(np.einsum("nij,nj->ni", maps, r), val.wrench)[0]
@@ -464,7 +447,3 @@ def _condition(problem: Problem, fit: Fit) -> float:
     scale = np.sqrt(np.maximum(np.diag(G), 1e-300))
     ev = np.linalg.eigvalsh(G / np.outer(scale, scale))
     return float(math.sqrt(max(ev[-1], 0.0) / max(ev[0], 1e-300)))
-
-
-def observer_of(dynamics: ArmDynamics, fit: Fit, gain: float, period: float) -> MomentumObserver:
-    return MomentumObserver(dynamics, fit.gains, fit.friction, gain, period)

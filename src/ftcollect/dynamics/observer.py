@@ -103,14 +103,12 @@ class MomentumObserver:
         self._r = [0.0] * n
         self.external = np.zeros(n)
 
-    def servo_torque(self, qd: np.ndarray, current: np.ndarray) -> np.ndarray:
-        return self.friction.servo_torque(qd, self.effort_gain * current)
-
     def step(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
         """One frame, raw joint positions (rad) and efforts -> the wrench (6,) at the F/T
         sensor: fx fy fz N, tx ty tz Nm. The servo torque and the recursion run in Python
-        floats (six values: numpy's per-call overhead would be most of the step; identify's
-        gain search runs the same recursion in arrays, every gain at once)."""
+        floats (six values: numpy's per-call overhead would be most of the step);
+        `external_torques` is the same in arrays, for many gains at once, and the tests hold
+        the two equal."""
         q = np.asarray(q, dtype=float)
         prev = self._q_prev
         qd = self._zero if prev is None else (q - prev) * self._rate
@@ -148,6 +146,34 @@ class MomentumObserver:
             for k in range(int(a), int(b)):
                 out[k] = self.step(q[k], current[k])
         return out
+
+
+def external_torques(dynamics: ArmDynamics, effort_gains: np.ndarray, friction: Friction, q: np.ndarray,
+                     current: np.ndarray, starts: np.ndarray, period: float, gains: tuple[float, ...]
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The observer's r (len(gains), n, joints) for each gain L at once, over episodes (reset
+    at each start), in arrays: MomentumObserver.step's recursion (the identification's gain
+    search runs it), with each frame's wrench map P (n, 6, 6), w = P r."""
+    n = len(q)
+    qd = first_differences(q, starts, period)
+    first = np.zeros(n, dtype=bool)
+    first[starts[:-1]] = True
+    terms = [dynamics.observer_terms(q[k], qd[k], None if first[k] else q[k - 1], period) for k in range(n)]
+    p = np.array([t[0] for t in terms])
+    bias = np.array([t[1] for t in terms])
+    maps = wrench_maps(np.array([t[2] for t in terms]))
+    servo = friction.servo_torque(qd, np.asarray(effort_gains) * current)
+    L = np.asarray(gains, dtype=float)[:, None]
+    out = np.empty((len(gains), n, dynamics.joints))
+    for a, b in zip(starts[:-1], starts[1:]):
+        a, b = int(a), int(b)
+        integral = np.zeros((len(gains), dynamics.joints))
+        r = np.zeros((len(gains), dynamics.joints))
+        for k in range(a, b):
+            integral += period * (servo[k] + bias[k] + r)
+            r = L * (p[k] - p[a] - integral)
+            out[:, k] = r
+    return out, maps
 
 
 def inverse_dynamics_wrench(dynamics: ArmDynamics, gains: np.ndarray, friction: Friction, q: np.ndarray,
