@@ -1,15 +1,16 @@
 """The model-based baseline against the networks, as the paper's Table II (free motion), and
 its speed: identification of `--minutes` of data, and one observer step.
 
-`--minutes` (30) of simulated fsds in IK class 1 (seed 7, 60 s episodes, two workers), one
-release (80/10/10 by episode). On it: `ftcollect identify` with the load-dependent friction
-and with the paper's sigmoid friction (each timed), the MLP 1024 (batch 1024, early
-stopping) and the linear model; all scored on the test split beside the mean of the
-training split, in one table. The GMO beside its own inverse-dynamics estimate. Then the
+`--minutes` (30) of simulated fsds in IK class 1 (seed 7, 60 s episodes, two workers) and
+`--excite-minutes` (10) of the excite recipe beside it, one release (80/10/10 by episode).
+On it: `ftcollect identify` on fsds with the load-dependent friction and with the paper's
+sigmoid friction (each timed), and with the load-dependent friction on fsds and excite
+together; the MLP 1024 (batch 1024, early stopping) and the linear model on fsds; all
+scored on the fsds test split beside the mean of the training split, in one table. The GMO beside its own inverse-dynamics estimate. Then the
 observer's step, timed alone and inside the online Estimator, over the test split's
 frames.
 
-    python benchmarks/bench_gmo.py [--minutes 30] [--seed 7] [--epochs 30] [--out gmo-study]
+    python benchmarks/bench_gmo.py [--minutes 30] [--excite-minutes 10] [--seed 7] [--epochs 30] [--out gmo-study]
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ftcollect.collect.excite import ExciteConfig, collect_excite
 from ftcollect.collect.fsds import FsdsConfig, collect_fsds
 from ftcollect.datasets.release import convert
 from ftcollect.dynamics.identify import IdentifyConfig, identify
@@ -42,6 +44,7 @@ def main() -> None:
     report = Report("bench_gmo")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--excite-minutes", type=float, default=10.0)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--patience", type=int, default=5)
@@ -54,9 +57,11 @@ def main() -> None:
         t0 = time.perf_counter()
         collect_fsds(FsdsConfig(ik_class=1, frames=int(args.minutes * 6000), seed=args.seed), out / "logs",
                      sim_backend, workers=2)
+        collect_excite(ExciteConfig(ik_class=1, frames=int(args.excite_minutes * 6000), seed=args.seed),
+                       out / "logs", sim_backend, workers=2)
         convert([out / "logs"], "fsds", "1.0.0", out / "registry")
-        report.print(f"collected and converted {args.minutes:g} min of fsds (seed {args.seed}) in "
-                     f"{time.perf_counter() - t0:.0f} s", flush=True)
+        report.print(f"collected and converted {args.minutes:g} min of fsds and {args.excite_minutes:g} min of excite "
+                     f"(seed {args.seed}) in {time.perf_counter() - t0:.0f} s", flush=True)
     runs, timing = [], {}
     for friction in ("load", "sigmoid"):
         t0 = time.perf_counter()
@@ -66,6 +71,12 @@ def main() -> None:
         report.print(f"identify, {friction} friction: {timing[friction]:.1f} s for {result.meta['frames']['train']:,} "
                      f"training + {result.meta['frames']['validation']:,} validation frames; gain "
                      f"{result.gain:g} 1/s; k_t {np.round(result.fit.gains, 3)}", flush=True)
+        runs.append(load_any_run(result.path))
+    if args.excite_minutes > 0:
+        result = identify(release, "fsds_ik1,excite_ik1", IdentifyConfig(), out / "runs" / "gmo_load_excite",
+                          overwrite=True)
+        report.print(f"identify on fsds + excite, load friction: viscous {np.round(result.fit.friction.viscous, 3)} "
+                     f"Nm s/rad, acceleration lags {np.round(result.fit.acceleration_lag * 1e3, 2)} ms", flush=True)
         runs.append(load_any_run(result.path))
     for kind in ("mlp", "linear"):
         model = ModelConfig("mlp", 1024) if kind == "mlp" else ModelConfig.of("linear")

@@ -17,9 +17,11 @@ import pytest
 from click.testing import CliRunner
 
 from ftcollect.cli import main
+from ftcollect.collect.excite import ExciteConfig, collect_excite
 from ftcollect.collect.fsds import FsdsConfig, collect_fsds
 from ftcollect.datasets.release import convert
 from ftcollect.dynamics.friction import Friction
+from ftcollect.errors import DataError
 from ftcollect.dynamics.identify import INPUTS, Arrays, IdentifyConfig, Problem, identify
 from ftcollect.dynamics.model import ArmDynamics, physically_consistent
 from ftcollect.dynamics.observer import MomentumObserver, external_torques, wrench_map
@@ -210,6 +212,8 @@ def ideal(tmp_path_factory, request):
     seed = 7 + int(request.config.getoption("--seed-offset"))
     collect_fsds(FsdsConfig(ik_class=1, frames=24000, episode_frames=4000, seed=seed, robot=str(desc)),
                  root / "logs", sim_backend, workers=2)
+    collect_excite(ExciteConfig(ik_class=1, frames=32000, episode_frames=4000, seed=seed, robot=str(desc)),
+                   root / "logs", sim_backend, workers=2)
     release = convert([root / "logs"], "ideal", "1.0.0", root / "reg").path
     return root, desc, release
 
@@ -225,10 +229,9 @@ def test_identification_recovers_the_drives_of_the_simulator(ideal, identified):
     (measured 0.2-3.3 %), the load coefficient within 15 % (measured within 1.1 % on joints
     1-5, 7-10 % on joint 6, whose transmitted torque is small), and the currents' lag found
     at half a frame: the simulated drive reports the period's mean current. Viscous friction
-    within 25 % (measured 0.3-17 % over seed offsets 0, 1000, 2017 and 5000): on fsds's slow
-    motion the viscous term trades with the Coulomb, stiction and load terms at no cost in
-    the residual (a fit with the simulator's own values leaves the same residual), so fsds
-    does not pin it down to 5 %; an exciting trajectory would."""
+    within 25 % (measured 0.3-17 % over seed offsets 0, 1000, 2017 and 5000): fsds's planned
+    moves run at one cruise speed, so the viscous column is nearly a multiple of the Coulomb
+    column; the exciting trajectory (next test) separates them."""
     _, desc, _ = ideal
     drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive
     fit = identified.fit
@@ -241,6 +244,47 @@ def test_identification_recovers_the_drives_of_the_simulator(ideal, identified):
     assert fit.lag == 0.5
     assert identified.meta["robot"]["description"] == str(desc)
     assert "| base parameter | CAD | identified |" in identified.report
+
+
+def test_an_exciting_trajectory_beside_fsds_identifies_the_viscous_friction(ideal):
+    """fsds and excite together (excite's Fourier series sweeps every speed up to half the
+    joints' limits): viscous friction within 5 % on joints 1 and 3-6 (measured within 2.4 %
+    over seed offsets 0, 1000, 2017 and 3000) and within 10 % on joint 2 (measured 0.3-5.5 %:
+    its viscous torque, under 0.4 Nm, beside a gravity torque of about 30 Nm), Coulomb within
+    5 % (measured within 3.0 %), the torque constants within 1 %, and each joint's
+    acceleration lag in the current found at 1-10 ms (measured 1.4-4.8 ms; the velocity at
+    the sampling instant, measured with the simulator's true velocity, is that of 1.8-2.9 ms
+    earlier at the class's nominal posture: identify.py)."""
+    root, desc, release = ideal
+    drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive
+    run = identify(release, "fsds_ik1,excite_ik1", IdentifyConfig(), root / "gmo-excite")
+    fit = run.fit
+    said = f"viscous {fit.friction.viscous}, Coulomb {fit.friction.coulomb}, acceleration lag {fit.acceleration_lag}"
+    assert (np.abs(fit.gains / drive.torque_constant - 1) < 0.01).all(), fit.gains
+    viscous = np.abs(fit.friction.viscous / drive.viscous - 1)
+    assert (viscous[[0, 2, 3, 4, 5]] < 0.05).all() and viscous[1] < 0.10, said
+    assert (np.abs(fit.friction.coulomb / drive.coulomb - 1) < 0.05).all(), said
+    assert ((fit.acceleration_lag > 0.5e-3) & (fit.acceleration_lag < 10e-3)).all(), said
+    assert fit.lag == 0.5
+    recorded = json.loads((run.path / "checkpoint.json").read_text())["dynamics"]["acceleration_lag_s"]
+    np.testing.assert_allclose(recorded, fit.acceleration_lag)
+    assert "each joint's acceleration by" in run.report
+
+
+def test_hands_off_data_alone_identifies_with_the_cad_prior_setting_the_scale(ideal):
+    """excite alone has no external torque: the torque equation is homogeneous, so a fit
+    could shrink every parameter towards zero. The CAD prior sets the scale instead (prior
+    weights above 0 only, chosen on the residual in current units): the torque constants
+    within 5 % (measured within 2.7 %), and a prior grid of 0 alone is refused."""
+    root, desc, release = ideal
+    drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive
+    notes: list[str] = []
+    run = identify(release, "excite_ik1", IdentifyConfig(), root / "gmo-hands-off", progress=notes.append)
+    assert any("no external torque" in n for n in notes), notes
+    assert run.fit.prior > 0
+    assert (np.abs(run.fit.gains / drive.torque_constant - 1) < 0.05).all(), run.fit.gains
+    with pytest.raises(DataError, match="holds no external torque"):
+        identify(release, "excite_ik1", IdentifyConfig(prior=(0.0,)), root / "gmo-hands-off-0")
 
 
 def test_inertial_parameters_from_the_currents_agree_with_the_cad_values(ideal):
@@ -403,7 +447,7 @@ def test_bad_input_to_identify_is_one_line_saying_what_to_do(ideal, tmp_path):
     _, _, release = ideal
     runner = CliRunner()
     r = runner.invoke(main, ["identify", "--data", str(release), "--configs", "csds_ik1", "--out", str(tmp_path / "a")])
-    assert r.exit_code == 1 and "has no config 'csds_ik1'; it has: fsds_ik1" in r.output and "Traceback" not in r.output
+    assert r.exit_code == 1 and "has no config 'csds_ik1'; it has: excite_ik1, fsds_ik1" in r.output and "Traceback" not in r.output
     r = runner.invoke(main, ["identify", "--data", str(release), "--configs", "fsds_ik1", "--gains", "ten",
                              "--out", str(tmp_path / "b")])
     assert r.exit_code == 2 and "give gains in 1/s" in r.output

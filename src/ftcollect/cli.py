@@ -473,6 +473,24 @@ def hgds(orientation: bool, **common: Any) -> None:
     _run_recipe("hgds", HgdsConfig, collect_hgds, common, orientation=orientation)
 
 
+@main.command("excite")
+@_recipe_options("sphere50")
+@click.option("--speed", "speed_fraction", type=click.FloatRange(0.01, 1.0), default=0.5, show_default=True,
+              help="Fraction of the robot's velocity and acceleration limits the joints may reach.")
+@click.option("--base-frequency", type=click.FloatRange(min=0.01), default=0.2, show_default=True,
+              help="Hz of the Fourier series' first harmonic (its period repeats).")
+@click.option("--harmonics", type=click.IntRange(min=1), default=5, show_default=True)
+def excite(speed_fraction: float, base_frequency: float, harmonics: int, **common: Any) -> None:
+    """Identification dataset: hands off, the joints run a Fourier-series exciting trajectory
+    around a random posture of the IK class, sized to its box and the speed limits and checked
+    before the arm moves; `identify --configs fsds_ikN,excite_ikN` separates viscous from
+    Coulomb friction on it. One MCAP log per episode (the simulator, or a real arm with --robot)."""
+    from ftcollect.collect.excite import ExciteConfig, collect_excite
+
+    _run_recipe("excite", ExciteConfig, collect_excite, common, speed_fraction=speed_fraction,
+                base_frequency=base_frequency, harmonics=harmonics)
+
+
 @main.command("pids")
 @_recipe_options("pin20")
 @click.option("--push", type=click.FloatRange(min=0.1), default=5.0, show_default=True,
@@ -879,7 +897,9 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
 @main.command("identify")
 @click.option("--data", "release", required=True, type=click.Path(exists=True, file_okay=False),
               help="Release directory (registry/NAME/VERSION).")
-@click.option("--configs", required=True, help="Comma-separated configs, e.g. fsds_ik1.")
+@click.option("--configs", required=True,
+              help="Comma-separated configs, e.g. fsds_ik1, or fsds_ik1,excite_ik1 (pushes fix the torque scale, "
+                   "the exciting trajectory the viscous friction).")
 @click.option("--friction", type=click.Choice(["load", "sigmoid"]), default="load", show_default=True,
               help="sigmoid: the paper's model (Coulomb through Gaz et al.'s sigmoid, stiction with a Stribeck "
                    "velocity, viscous); load: the same with a Coulomb term that grows with the transmitted torque.")

@@ -21,7 +21,8 @@ from ftcollect.collect.tick_loop import TickLoop, stamp_ns
 from ftcollect.control.safety import SafetyMonitor
 from ftcollect.errors import HardwareFault, IKError, Interrupted, PlanningError, RecipeError
 from ftcollect.logfile import LogWriter, effort_record
-from ftcollect.planners import ArmIK, CollisionChecker, IKClass, JointLimits, JointPlanner
+from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, JointLimits, JointPlanner, PoseSampler, get_class,
+                               load_ik_classes)
 from ftcollect.robot import Backend, Described, GroundTruth, Robot, effort_quantity_of
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
@@ -61,6 +62,16 @@ class EpisodeResult:
     wall_s: float
     counts: dict[str, int] = field(default_factory=dict)   # recipe-specific tallies
     written: bool = True              # False: interrupted before its first frame, so no log
+
+
+def check_region(config: RecipeConfig) -> None:
+    """The config's IK class exists and its region has reachable poses: one draw of the
+    first episode's sampler says so (IKClassError or IKError otherwise)."""
+    classes = load_ik_classes(config.classes_file, config.robot)
+    c = get_class(classes, config.ik_class)
+    model = RobotModel.load(c.scene(config.tool, holes=False))
+    first = episode_specs(config.seed, config.frames, config.episode_frames)[0]
+    PoseSampler(c, classes, model, seed=first.seed).sample()
 
 
 def log_path(out_dir: Path, recipe: str, config: RecipeConfig, spec: EpisodeSpec) -> Path:

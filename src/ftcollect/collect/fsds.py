@@ -13,12 +13,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ftcollect.collect.config import RecipeConfig
-from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec, episode_specs
+from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec, check_region
 from ftcollect.collect.phases.moves import hold_still, planned_motions, run_unrecorded, setpoints
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.planners import PoseSampler, get_class, load_ik_classes
 from ftcollect.robot import Backend
-from ftcollect.robots.model import RobotModel
 
 
 @dataclass(frozen=True)
@@ -48,12 +47,7 @@ def run_episode(config: FsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 def check_run(config: FsdsConfig) -> None:
     """What can be known wrong before the robot moves: the class and its region (collect()
     checks the output directory and the files)."""
-    classes = load_ik_classes(config.classes_file, config.robot)
-    c = get_class(classes, config.ik_class)
-    # the region must have reachable poses: one draw of the first episode's sampler says so
-    model = RobotModel.load(c.scene(config.tool, holes=False))
-    first = episode_specs(config.seed, config.frames, config.episode_frames)[0]
-    PoseSampler(c, classes, model, seed=first.seed).sample()
+    check_region(config)
 
 
 def collect_fsds(config: FsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,

@@ -27,6 +27,20 @@ evaluated that lag earlier, every signal but the current blended with the frame 
 1), by the same validation residual; the inverse-dynamics estimate uses it too. The
 momentum observer needs none: its discrete form integrates the current over each period.
 
+The period's mean current carries the period's mean acceleration, (q̇(t_k) − q̇(t_k−1))/T,
+with the velocities at the sampling instants. A setpoint stream changes the commanded
+velocity at each period's start and the servo follows within the period, so the velocity
+at the instant is not the one the sampled positions give: on the simulator's 20 Hz servo
+it is that of 3.3 ms earlier (q̇(t_k) = q̇_positions(t_k) − 3.3 ms q̈, on any sinusoid), and
+the inertial torque in the current is that much older than the positions say, beyond the
+half frame of the friction's (the period's mean velocity). Left out, the difference is a
+torque ∝ M q⃛, which on a sinusoid is ∝ q̇ and biases the viscous friction (14 % on 0.2-1
+Hz excitation). So each joint i has one more shared column, −M(q)_{·i} q⃛_i (the CAD
+model's M, q⃛ from the filtered q̈), whose coefficient δ_i is the lag of that joint's
+acceleration in the current (`acceleration_lag`, seconds). It is a nuisance parameter of
+the identification, reported and recorded; the estimators do not use it (they would need
+q⃛ online).
+
 Then the momentum observer's gain L is chosen from a grid by its wrench error on the
 validation split. The run directory is the networks' (train/checkpoint.py) without a
 model.pt: checkpoint.json holds the identified parameters (dynamics/run.py).
@@ -34,10 +48,11 @@ model.pt: checkpoint.json holds the identified parameters (dynamics/run.py).
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +75,9 @@ from ftcollect.train.data import (Frames, Notify, load, notify_or_warn, parse_co
                                   validation_frames)
 
 INPUTS = CURRENT + Q + QD + QDD          # the networks' "paper" input set: one table holds both
+# the external torque's RMS below this share of the torques' is no push (hands off: the
+# label's noise mapped through J_ftᵀ)
+UNPUSHED = 0.01
 LOAD_PASSES = 2                          # refits with the load column from the previous fit
 DERIVATIVE_ORDER = 3                     # the converter's (datasets/signals.py)
 CURRENT_LEVEL_PASSES = 50                # coordinate descent on the current-level error (at most)
@@ -73,6 +91,7 @@ class IdentifyConfig:
     prior: tuple[float, ...] = (0.0, 1e-5, 1e-4, 1e-3, 1e-2)           # λ, relative to the normal matrix
     gains: tuple[float, ...] = (5.0, 10.0, 20.0, 30.0, 50.0, 80.0)     # L, 1/s
     lag: tuple[float, ...] = (0.0, 0.5, 1.0)                           # frames the currents lag q (0 to 1)
+    acceleration_lag: bool = True           # fit each joint's lag of its acceleration in the current (above)
     consistent: bool = True                 # hold the sign-bounded base parameters >= 0 (model.py)
     description: str | None = None          # the robot description; None: the release's
     tool: str | None = "release"            # the tool; "release": the release's
@@ -104,6 +123,9 @@ class Arrays:
     wrench: np.ndarray
     starts: np.ndarray
     Y: np.ndarray = field(default_factory=lambda: np.zeros(0))        # (n, 6, base)
+    # −M(q)_{·i} q⃛_i (n, 6, 6): the acceleration lags' columns (with_acceleration_lag); empty
+    # without them
+    lag_columns: np.ndarray = field(default_factory=lambda: np.zeros(0))
     J: np.ndarray = field(default_factory=lambda: np.zeros(0))        # (n, 6, 6)
     external: np.ndarray = field(default_factory=lambda: np.zeros(0))  # J_ftᵀ F, (n, 6)
     # the zero-phase low-pass the currents went through (per episode), for the friction's
@@ -175,6 +197,23 @@ class Arrays:
         self.J = dynamics.sensor_jacobians(self.q)
         self.external = np.einsum("nkj,nk->nj", self.J, self.wrench)
 
+    def with_acceleration_lag(self, dynamics: ArmDynamics, period: float) -> Arrays:
+        """These frames with the acceleration lags' columns −M(q)_{·i} q⃛_i (the module
+        docstring), M from `dynamics`, q⃛ from q̈ by central differences per episode."""
+        jerk = np.zeros_like(self.qdd)
+        for a, b in zip(self.starts[:-1], self.starts[1:]):
+            if b - a > 2:
+                jerk[a:b] = np.gradient(self.qdd[a:b], period, axis=0)
+        out = copy.copy(self)
+        out.lag_columns = -dynamics.mass_matrices(self.q) * jerk[:, None, :]
+        return out
+
+    def lag_torque(self, lags: np.ndarray) -> np.ndarray:
+        """The acceleration lags' torque Σ_i δ_i (−M_{·i} q⃛_i) (n, 6); zeros without columns."""
+        if not self.lag_columns.size:
+            return np.zeros_like(self.current)
+        return self.lag_columns @ lags
+
     def lagged(self, lag: float) -> Arrays:
         """The frames as a current that lags the positions by `lag` frames sees them: every
         signal but the current, and the regressors, blended with the frame before
@@ -184,8 +223,9 @@ class Arrays:
             return self
         s = self.starts
         return Arrays(lagged(self.q, s, lag), lagged(self.qd, s, lag), lagged(self.qdd, s, lag), self.current,
-                      lagged(self.wrench, s, lag), s, lagged(self.Y, s, lag), lagged(self.J, s, lag),
-                      lagged(self.external, s, lag), self.smooth,
+                      lagged(self.wrench, s, lag), s, lagged(self.Y, s, lag),
+                      lagged(self.lag_columns, s, lag) if self.lag_columns.size else self.lag_columns,
+                      lagged(self.J, s, lag), lagged(self.external, s, lag), self.smooth,
                       None if self.qd_friction is None else lagged(self.qd_friction, s, lag))
 
     def __len__(self) -> int:
@@ -203,15 +243,21 @@ class Fit:
     score: float = math.inf            # validation: residual_score
     validation_rms: np.ndarray = field(default_factory=lambda: np.zeros(6))
     lag: float = 0.0                   # frames the currents lag the positions (Arrays.lagged)
+    # s per joint: its acceleration in the current lags the positions' (module docstring)
+    acceleration_lag: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
 
 class Problem:
-    """The training split's normal-equation blocks per joint, for many fits."""
+    """The training split's normal-equation blocks per joint, for many fits. The shared
+    columns are the base parameters' and, where the data has them, the acceleration lags'."""
 
     def __init__(self, data: Arrays, base: BaseParameters, cad_beta: np.ndarray) -> None:
         self.data, self.base, self.cad_beta = data, base, cad_beta
         Y, i, t = data.Y, data.current, data.external
-        self.r = base.count
+        if data.lag_columns.size:
+            Y = np.concatenate([Y, data.lag_columns], axis=2)
+        self.rb = base.count                                        # β; then the lags
+        self.r = Y.shape[2]
         self.Yt = np.ascontiguousarray(Y.transpose(1, 2, 0))        # (6, r, n): per joint for BLAS
         # per joint: Y_jᵀY_j, Y_jᵀi_j, Y_jᵀτ_j, i_jᵀi_j, i_jᵀτ_j, τ_jᵀτ_j
         self.YY = self.Yt @ self.Yt.transpose(0, 2, 1)
@@ -248,9 +294,10 @@ class Problem:
 
         def ridge(G: np.ndarray, h: np.ndarray) -> None:
             if prior > 0:
-                add = prior * np.diag(G)[:r]
-                G[:r, :r] += np.diag(add)
-                h[:r] += add * self.cad_beta
+                rb = self.rb
+                add = prior * np.diag(G)[:rb]
+                G[:rb, :rb] += np.diag(add)
+                h[:rb] += add * self.cad_beta
 
         def solve(G: np.ndarray, h: np.ndarray) -> np.ndarray:
             scale = np.sqrt(np.maximum(np.diag(G), 1e-300))
@@ -309,7 +356,9 @@ class Problem:
             if np.abs(k / before - 1).max() < 1e-7:
                 break
         values = np.stack([u[fcols[j]] for j in range(6)])
-        return Fit(beta.copy(), k.copy(), friction.with_values(values), prior, np.abs(k) * sigma)
+        lags = beta[self.rb:].copy() if r > self.rb else np.zeros(6)
+        return Fit(beta[:self.rb].copy(), k.copy(), friction.with_values(values), prior, np.abs(k) * sigma,
+                   acceleration_lag=lags)
 
 
 def solve_bounded(G: np.ndarray, h: np.ndarray, bounded: np.ndarray) -> np.ndarray:
@@ -329,13 +378,19 @@ def predicted_external(fit: Fit, data: Arrays) -> np.ndarray:
     return data.Y @ fit.beta - fit.friction.servo_torque(data.qd, fit.gains * data.current)
 
 
-def residual_score(fit: Fit, data: Arrays, scale: np.ndarray) -> float:
+def residual_score(fit: Fit, data: Arrays, scale: np.ndarray, *, in_current: bool = False) -> float:
     """How well a fit explains other frames of the same signals: the mean over joints of the
     torque residual k i − Yβ − τ_f + τ_ext's RMS, each over the joint's torque scale (the
-    hyperparameters' criterion: a model of the drives, judged as one)."""
-    servo = data.Y @ fit.beta - data.external
+    hyperparameters' criterion: a model of the drives, judged as one). `in_current`: the
+    residual over k, each joint's over its current's std, which does not change when every
+    parameter is scaled alike (the criterion for data without an external torque, whose
+    torque residual a fit would shrink by shrinking all of them)."""
+    servo = data.Y @ fit.beta + data.lag_torque(fit.acceleration_lag) - data.external
     friction = (data.friction_columns(fit.friction, servo) * fit.friction.values()).sum(-1)
     residual = fit.gains * data.current - servo - friction
+    if in_current:
+        residual = residual / np.abs(fit.gains)
+        scale = np.maximum(data.current.std(axis=0), 1e-9)
     return float(np.mean(np.sqrt(np.mean(residual ** 2, axis=0)) / scale))
 
 
@@ -417,6 +472,18 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
     for part in (train, val, val_offline):
         part.prepare(dynamics, base)
     torque_scale = np.maximum((train.Y @ cad_beta).std(axis=0), 1e-6)    # each joint's share in the score
+    # without pushes (no external torque beyond the label's noise) the torque equation is
+    # homogeneous: only the CAD prior sets the scale between current and torque
+    pushed = float(np.sqrt(np.mean(train.external ** 2))) > UNPUSHED * float(np.sqrt(np.mean(torque_scale ** 2)))
+    if not pushed:
+        kept = tuple(p for p in config.prior if p > 0)
+        if not kept:
+            raise DataError(f"{', '.join(names)} holds no external torque (nobody pushed on the tool), so the "
+                            "currents' scale to torque is free and only the CAD prior fixes it: give a prior weight "
+                            "above 0 (IdentifyConfig.prior), or add data with pushes (fsds)")
+        config = replace(config, prior=kept)
+        say("no external torque in the data (no pushes): the CAD prior sets the scale of the torque constants; "
+            "prior weights above 0 only, chosen on the residual in current units")
     say(f"regressors of {len(train):,} training and {len(val):,} validation frames: {base.count} base parameters "
         f"({time.perf_counter() - begin:.1f} s)")
     priors = sorted(config.prior)
@@ -426,15 +493,18 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
 
     def fit_at(lag: float) -> tuple[Callable[..., Fit], Problem]:
         lag_train, lag_val, lag_offline = train.lagged(lag), val.lagged(lag), val_offline.lagged(lag)
+        if config.acceleration_lag:
+            lag_train = lag_train.with_acceleration_lag(dynamics, period)
+            lag_offline = lag_offline.with_acceleration_lag(dynamics, period)
         problem = Problem(lag_train, base, cad_beta)
         val_maps = wrench_maps(lag_val.J)
 
         def fit_one(steep: float, vs: float, prior: float, bounded: np.ndarray | None = None) -> Fit:
             fit = problem.solve(Friction("sigmoid", steep, vs), prior, None, bounded)
             for _ in range(LOAD_PASSES if config.friction == "load" else 0):
-                servo = lag_train.Y @ fit.beta - lag_train.external
+                servo = lag_train.Y @ fit.beta + lag_train.lag_torque(fit.acceleration_lag) - lag_train.external
                 fit = problem.solve(Friction(config.friction, steep, vs), prior, servo, bounded)
-            fit.score = residual_score(fit, lag_offline, torque_scale)
+            fit.score = residual_score(fit, lag_offline, torque_scale, in_current=not pushed)
             estimate = np.einsum("nij,nj->ni", val_maps, predicted_external(fit, lag_val))
             fit.validation_rms = wrench_score(estimate, val.wrench)[1]
             fit.lag = lag
@@ -520,7 +590,7 @@ def _choose_gain(dynamics: ArmDynamics, fit: Fit, val: Arrays, period: float, ga
 def _condition(problem: Problem, fit: Fit) -> float:
     """The condition number of the column-scaled base regressor of the training split
     (the inertial part of the problem; friction and gains are one joint's columns each)."""
-    G = problem.YY.sum(axis=0)
+    G = problem.YY.sum(axis=0)[:problem.rb, :problem.rb]
     scale = np.sqrt(np.maximum(np.diag(G), 1e-300))
     ev = np.linalg.eigvalsh(G / np.outer(scale, scale))
     return float(math.sqrt(max(ev[-1], 0.0) / max(ev[0], 1e-300)))

@@ -161,6 +161,15 @@ class ArmDynamics:
                 out[a:b] = part if columns is None else part[:, :, columns]
         return out
 
+    def mass_matrices(self, q: np.ndarray) -> np.ndarray:
+        """M(q) (n, joints, joints) with this θ (armature included)."""
+        m, d = self.model, self.data
+        out = np.empty((len(q), self.joints, self.joints))
+        for k in range(len(q)):
+            out[k] = pin.crba(m, d, q[k])
+        upper = np.triu(out)                      # crba fills the upper triangle
+        return upper + np.triu(upper, 1).transpose(0, 2, 1)
+
     def sensor_jacobians(self, q: np.ndarray) -> np.ndarray:
         """J (n, 6, joints): the F/T frame's twist [v; ω] in its own axes per joint velocity,
         so that τ = Jᵀ w for a wrench w = [f; t] at the sensor in the sensor frame."""

@@ -130,7 +130,9 @@ def dynamics_record(fit: Any, theta: np.ndarray, base: BaseParameters, cad_beta:
             "base": {"independent": base.independent.tolist(), "labels": list(base.labels()),
                      "identified": fit.beta.tolist(), "cad": cad_beta.tolist()},
             "effort_gains": fit.gains.tolist(), "friction": fit.friction.as_dict(), "prior": fit.prior,
-            "current_lag_frames": fit.lag}
+            "current_lag_frames": fit.lag,
+            # identification's nuisance parameter (identify.py), not used by the estimators
+            "acceleration_lag_s": fit.acceleration_lag.tolist()}
 
 
 def save_dynamics_run(out: str | Path, meta: dict, fit: Any, theta: np.ndarray, base: BaseParameters,
@@ -160,7 +162,9 @@ def describe_fit(fit: Any, theta: np.ndarray, cad: np.ndarray, base: BaseParamet
              f"of {len(theta)}; condition number of the column-scaled regressor {condition:.3g}.", "",
              f"Chosen on validation: sigmoid steepness φ2 {f.steepness:g} s/rad, Stribeck velocity "
              f"{f.stribeck_velocity:g} rad/s, CAD prior weight {fit.prior:g}, the currents' lag behind the "
-             f"positions {fit.lag:g} frame, observer gain {gain:g} 1/s "
+             f"positions {fit.lag:g} frame (each joint's acceleration by "
+             + ", ".join(f"{1e3 * v:.2g}" for v in fit.acceleration_lag) + " ms more, joints 1-6), observer gain "
+             f"{gain:g} 1/s "
              f"(validation wrench RMSE of the inverse-dynamics estimate "
              + " / ".join(f"{v:.3f}" for v in fit.validation_rms) + " N, N, N, Nm, Nm, Nm).", "",
              "## Per joint", ""]
