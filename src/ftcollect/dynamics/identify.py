@@ -471,6 +471,9 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
     val_offline = val.zero_phase(period, cutoff)
     for part in (train, val, val_offline):
         part.prepare(dynamics, base)
+    if config.acceleration_lag:                  # once: each lag blends them as the regressors
+        train = train.with_acceleration_lag(dynamics, period)
+        val_offline = val_offline.with_acceleration_lag(dynamics, period)
     torque_scale = np.maximum((train.Y @ cad_beta).std(axis=0), 1e-6)    # each joint's share in the score
     # without pushes (no external torque beyond the label's noise) the torque equation is
     # homogeneous: only the CAD prior sets the scale between current and torque
@@ -493,9 +496,6 @@ def identify(release: str | Path, configs: str | tuple[str, ...], config: Identi
 
     def fit_at(lag: float) -> tuple[Callable[..., Fit], Problem]:
         lag_train, lag_val, lag_offline = train.lagged(lag), val.lagged(lag), val_offline.lagged(lag)
-        if config.acceleration_lag:
-            lag_train = lag_train.with_acceleration_lag(dynamics, period)
-            lag_offline = lag_offline.with_acceleration_lag(dynamics, period)
         problem = Problem(lag_train, base, cad_beta)
         val_maps = wrench_maps(lag_val.J)
 
