@@ -163,3 +163,22 @@ def test_ctrl_c_on_the_arm_stops_it_under_control_and_keeps_the_log(tmp_path):
     _, events, _, _ = _log(logs[0])
     assert events[-1]["stop"] == "interrupted" and events[-1]["frames"] > 0
     assert "Traceback" not in err
+
+
+def test_excite_on_the_arm_over_bcap_runs_its_checked_trajectory(tmp_path):
+    """The identification recipe through the real drivers: sized and checked before the arm
+    moves (its planning holds the arm in its cycle meanwhile), rehearsed on the simulator,
+    then run to its end at rest."""
+    with Served("bcap", "netft") as served:
+        r = _run("excite", "--ik-class", "1", "--duration", "8s", "--episode", "8s", "--seed", "5",
+                 "--robot", served.robot, "--ft", served.ft, "--unattended", "--out", str(tmp_path / "logs"),
+                 *RELAXED)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "rehearsing the run on the simulator first" in r.stdout and "episodes 1, frames 1000" in r.stdout
+    (log,) = sorted((tmp_path / "logs").glob("*.mcap"))
+    assert log.name == "excite_ik1_s5_e0000.mcap"
+    meta, events, topics, frames = _log(log)
+    assert not any(t.startswith("/sim/") for t in topics)
+    names = [e["event"] for e in events]
+    assert "excitation" in names and names[-1] == "excite_end"
+    assert events[-1]["stop"] is None and events[-1]["frames"] == 1000
