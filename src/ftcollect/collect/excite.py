@@ -25,7 +25,7 @@ from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec, check
 from ftcollect.collect.phases.moves import approach, hold_still, setpoints
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.errors import RecipeError
-from ftcollect.planners import PoseSampler, classify, get_class, load_ik_classes
+from ftcollect.planners import JointTrajectory, PoseSampler, classify, get_class, load_ik_classes
 from ftcollect.planners.excitation import ExcitationCheck, FourierExcitation, fit_scales
 from ftcollect.robot import Backend
 
@@ -41,9 +41,10 @@ class ExciteConfig(RecipeConfig):
 
 
 def plan_excitation(ep: Episode, config: ExciteConfig, count: int, sampler: PoseSampler,
-                    classes: dict) -> tuple[FourierExcitation, np.ndarray]:
-    """The excitation and its joints' scales around the best of config.centres random postures,
-    every sample checked; RecipeError when no posture lets every joint move."""
+                    classes: dict) -> tuple[FourierExcitation, np.ndarray, JointTrajectory]:
+    """The excitation, its joints' scales and its `count` setpoints around the best of
+    config.centres random postures, every setpoint checked; RecipeError when no posture lets
+    every joint move."""
     c = ep.ik_class
     best: tuple[float, FourierExcitation, np.ndarray] | None = None
     for _ in range(config.centres):
@@ -63,7 +64,7 @@ def plan_excitation(ep: Episode, config: ExciteConfig, count: int, sampler: Pose
         raise RecipeError(f"IK class {c.id}: no posture of {config.centres} drawn lets every joint move "
                           f"{100 * config.min_scale:g} % of its limits inside the class's box; give the class a "
                           "larger box or raise --centres")
-    return best[1], best[2]
+    return best[1], best[2], best[1].sample(best[2], ep.period, count)
 
 
 def run_episode(config: ExciteConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
@@ -78,13 +79,13 @@ def run_episode(config: ExciteConfig, spec: EpisodeSpec, out_dir: Path, backend:
         if count < 2:
             raise RecipeError(f"an excite episode of {spec.frames} frames leaves no time to move after its "
                               f"{still}-frame still hold: record more frames per episode")
-        excitation, scale = plan_excitation(ep, config, count, sampler, classes)
+        excitation, scale, traj = plan_excitation(ep, config, count, sampler, classes)
         approach(ep, excitation.centre, "the excitation's centre", seed=spec.seed)
         ep.start()
         ep.event("excitation", centre=excitation.centre.tolist(), scale=scale.tolist(),
                  base_frequency=config.base_frequency, harmonics=config.harmonics)
         hold_still(ep, excitation.centre)
-        ep.loop.run(setpoints(excitation.sample(scale, ep.period, spec.frames - ep.loop.frames)))
+        ep.loop.run(setpoints(traj))           # the setpoints checked, as many as the frames left
     return ep.result()
 
 

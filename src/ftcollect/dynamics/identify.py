@@ -8,7 +8,9 @@ with β the base inertial parameters (armatures included), k_j the joint's effor
 torque constant at the joint: Nm per A, or Nm per Nm where the release holds joint torques),
 f_j its friction parameters and F the F/T label. The label's external torque makes the
 system inhomogeneous, so data with pushes identifies β and k together; a release without
-pushes (`fsds --no-pushes`) leaves one scale free, which the CAD prior below fixes.
+pushes (`fsds --no-pushes`, `excite`) leaves one scale free, which the CAD prior below
+fixes: on such data only prior weights above 0 are tried, chosen on the residual in current
+units (a torque residual would prefer the fit that shrinks every parameter).
 
 Least squares on the training split, in two passes: the second weights each joint's rows by
 the inverse of its first-pass residual RMS (Gautier's weighted least squares). The normal

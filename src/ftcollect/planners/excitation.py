@@ -33,6 +33,8 @@ from ftcollect.planners.timing import JointLimits, JointTrajectory
 # every sample of the whole windowed trajectory
 _SEARCH_STEP = 0.05
 _BISECTIONS = 12
+_SWEEPS = 5
+_GROWTH = 1.1
 
 
 @dataclass(frozen=True)
@@ -133,32 +135,40 @@ class ExcitationCheck:
 
 def fit_scales(excitation: FourierExcitation, check: ExcitationCheck, period: float, count: int) -> np.ndarray:
     """The largest scale of each joint (n,) in [0, 1] for which the sampled trajectory passes
-    `check`: one common scale by bisection, then each joint's own grown in turn (Swevers'
-    optimisation of the coefficients replaced by this search, which keeps the random
-    coefficients and only sizes them). Zeros when even a small motion fails."""
+    `check`: each joint's speed and acceleration cap first, then one common scale by
+    bisection, then each joint's own grown in turn (Swevers' optimisation of the
+    coefficients replaced by this search, which keeps the random coefficients and only sizes
+    them). Zeros when even a small motion fails."""
     n = len(excitation.centre)
     coarse = int(round(1.0 / (excitation.base_frequency * _SEARCH_STEP)))
+    # speed and acceleration are linear in each joint's scale: the whole windowed trajectory
+    # at scale 1 gives each joint's cap exactly (the window's rise and fall add w' F)
+    unit = excitation.sample(np.ones(n), period, count)
+    over = np.maximum(np.abs(unit.qd).max(axis=0) / check.limits.velocity,
+                      np.abs(unit.qdd).max(axis=0) / check.limits.acceleration)
+    cap = np.minimum(1.0, 0.999 / np.maximum(over, 1e-12))
 
     def passes(scale: np.ndarray) -> bool:
         return check.reason(excitation.sample(scale, _SEARCH_STEP, coarse, window=False)) is None
 
-    scale = np.zeros(n)
-    scale[:] = _largest(lambda s: passes(np.full(n, s)), 0.0)
-    for j in np.argsort(-excitation.a.std(axis=1)):     # any order; the most moving first
-        trial = scale.copy()
+    scale = cap * _largest(lambda s: passes(cap * s), 0.0)
+    # coordinate ascent, sweeps until no joint grows: the joints share the box, and one
+    # joint's motion can make room for another's (their tip motions cancel at the moment
+    # that bounded it)
+    for _ in range(_SWEEPS):
+        before = scale.copy()
+        for j in range(n):
+            trial = scale.copy()
 
-        def with_joint(s: float, j: int = int(j)) -> bool:
-            trial[j] = s
-            return passes(trial)
-        scale[j] = _largest(with_joint, scale[j])
-    # the window's rise and fall add speed (w' F): each joint's speed and acceleration are
-    # linear in its scale, so shrink it exactly to its limits; then back off until every
-    # sample of the whole trajectory passes (the coarse check may miss one between its points):
-    # the largest common factor that does, by bisection
-    traj = excitation.sample(scale, period, count)
-    over = np.maximum(np.abs(traj.qd).max(axis=0) / check.limits.velocity,
-                      np.abs(traj.qdd).max(axis=0) / check.limits.acceleration)
-    scale = np.where(over > 0.999, scale * 0.999 / np.maximum(over, 1e-12), scale)
+            def with_joint(s: float, j: int = j) -> bool:
+                trial[j] = s
+                return passes(trial)
+            scale[j] = _largest(with_joint, scale[j], cap[j])
+        if (scale <= before * 1.005).all():
+            break
+
+    # back off until every sample of the whole trajectory passes (the coarse check may miss
+    # one between its points): the largest common factor that does, by bisection
     def whole(factor: float) -> bool:
         return check.reason(excitation.sample(scale * factor, period, count)) is None
     if whole(1.0):
@@ -175,11 +185,21 @@ def fit_scales(excitation: FourierExcitation, check: ExcitationCheck, period: fl
     return scale * low
 
 
-def _largest(passes: Callable[[float], bool], low: float) -> float:
-    """The largest s in [low, 1] with passes(s) (assumed to hold at low), by bisection."""
-    if passes(1.0):
-        return 1.0
-    high = 1.0
+def _largest(passes: Callable[[float], bool], low: float, high: float = 1.0) -> float:
+    """The largest s in [low, high] with passes(s) (assumed to hold at low) before the first
+    failure above low: grown by 10 % steps while it passes (a joint's feasible scales need
+    not be one interval: another joint's motion can cancel its tip's excursion), then that
+    step bisected."""
+    if passes(high):
+        return high
+    top = high
+    step = max(low, 0.01 * top)
+    while step * _GROWTH < top:
+        trial = step * _GROWTH
+        if not passes(trial):
+            high = trial
+            break
+        step = low = trial
     for _ in range(_BISECTIONS):
         mid = (low + high) / 2
         if passes(mid):
