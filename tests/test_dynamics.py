@@ -248,21 +248,19 @@ def test_identification_recovers_the_drives_of_the_simulator(ideal, identified):
 
 def test_an_exciting_trajectory_beside_fsds_identifies_the_viscous_friction(ideal):
     """fsds and excite together (excite's Fourier series sweeps every speed up to half the
-    joints' limits): viscous friction within 5 % on joints 1 and 3-6 (measured within 2.4 %
-    over seed offsets 0, 1000, 2017 and 3000) and within 10 % on joint 2 (measured 0.3-5.5 %:
-    its viscous torque, under 0.4 Nm, beside a gravity torque of about 30 Nm), Coulomb within
-    5 % (measured within 3.0 %), the torque constants within 1 %, and each joint's
-    acceleration lag in the current found at 1-10 ms (measured 1.4-4.8 ms; the velocity at
-    the sampling instant, measured with the simulator's true velocity, is that of 1.8-2.9 ms
-    earlier at the class's nominal posture: identify.py)."""
+    joints' limits): viscous friction within 5 % (measured within 3.0 % over seed offsets 0,
+    1000, 2017 and 3000; joint 2, whose viscous torque of under 0.4 Nm sits beside 30 Nm of
+    gravity, 1.2-3.0 %), Coulomb within 5 % (measured within 2.6 %), the torque constants
+    within 1 %, and each joint's acceleration lag in the current found at 1-10 ms (measured
+    1.4-5.2 ms; the velocity at the sampling instant, measured with the simulator's true
+    velocity, is that of 1.8-2.9 ms earlier at the class's nominal posture: identify.py)."""
     root, desc, release = ideal
     drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive
     run = identify(release, "fsds_ik1,excite_ik1", IdentifyConfig(), root / "gmo-excite")
     fit = run.fit
     said = f"viscous {fit.friction.viscous}, Coulomb {fit.friction.coulomb}, acceleration lag {fit.acceleration_lag}"
     assert (np.abs(fit.gains / drive.torque_constant - 1) < 0.01).all(), fit.gains
-    viscous = np.abs(fit.friction.viscous / drive.viscous - 1)
-    assert (viscous[[0, 2, 3, 4, 5]] < 0.05).all() and viscous[1] < 0.10, said
+    assert (np.abs(fit.friction.viscous / drive.viscous - 1) < 0.05).all(), said
     assert (np.abs(fit.friction.coulomb / drive.coulomb - 1) < 0.05).all(), said
     assert ((fit.acceleration_lag > 0.5e-3) & (fit.acceleration_lag < 10e-3)).all(), said
     assert fit.lag == 0.5
@@ -275,7 +273,8 @@ def test_hands_off_data_alone_identifies_with_the_cad_prior_setting_the_scale(id
     """excite alone has no external torque: the torque equation is homogeneous, so a fit
     could shrink every parameter towards zero. The CAD prior sets the scale instead (prior
     weights above 0 only, chosen on the residual in current units): the torque constants
-    within 5 % (measured within 2.7 %), and a prior grid of 0 alone is refused."""
+    within 5 % (measured within 2.0 % over the four seed offsets), and a prior grid of 0
+    alone is refused."""
     root, desc, release = ideal
     drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive
     notes: list[str] = []
