@@ -116,17 +116,24 @@ def main() -> None:
     step_s: list[float] = []
     est_s: list[float] = []
     reference = []
+    step_p50, est_p50 = [], []            # each pass's median: a pass the hypervisor slowed shows
     for _ in range(3):
         observer = run.observer()
+        one = []
         for k in range(n):
             t0 = time.perf_counter()
             observer.step(q[k], i[k])
-            step_s.append(time.perf_counter() - t0)
+            one.append(time.perf_counter() - t0)
+        step_s += one
+        step_p50.append(float(np.median(one)) * 1e6)
         estimator.reset()
+        one = []
         for k in range(n):
             t0 = time.perf_counter()
             estimator.step(q[k], i[k])
-            est_s.append(time.perf_counter() - t0)
+            one.append(time.perf_counter() - t0)
+        est_s += one
+        est_p50.append(float(np.median(one)) * 1e6)
         v = np.zeros(6)
         t0 = time.perf_counter()
         for _ in range(20000):
@@ -138,6 +145,9 @@ def main() -> None:
                  f"{np.percentile(a, 99):.1f} µs (target ≤ 30 µs); the online Estimator's step: p50 "
                  f"{np.percentile(b, 50):.1f} µs, p99 {np.percentile(b, 99):.1f} µs; a numpy add of six floats "
                  f"meanwhile {np.median(reference) * 1e6:.2f} µs (the machine's speed)")
+    report.print("  each pass's p50, observer / Estimator (the Estimator runs the observer's step and the "
+                 "derivative filter): " + ", ".join(f"{x:.1f}" for x in step_p50) + " / "
+                 + ", ".join(f"{x:.1f}" for x in est_p50) + " µs")
     report.print(f"identification of {args.minutes:g} min: {timing['load']:.1f} s (load-dependent friction), "
                  f"{timing['sigmoid']:.1f} s (sigmoid) (target ≤ 30 s)")
     report.save()
