@@ -33,7 +33,8 @@ The period's mean current carries the period's mean acceleration, (q̇(t_k) − 
 with the velocities at the sampling instants. A setpoint stream changes the commanded
 velocity at each period's start and the servo follows within the period, so the velocity
 at the instant is not the one the sampled positions give: on the simulator's 20 Hz servo
-it is that of 3.3 ms earlier (q̇(t_k) = q̇_positions(t_k) − 3.3 ms q̈, on any sinusoid), and
+it is that of 1.8-3.3 ms earlier, by joint and posture (q̇(t_k) = q̇_positions(t_k) − δ q̈,
+the same δ on sinusoids of 0.5 and 1 Hz), and
 the inertial torque in the current is that much older than the positions say, beyond the
 half frame of the friction's (the period's mean velocity). Left out, the difference is a
 torque ∝ M q⃛, which on a sinusoid is ∝ q̇ and biases the viscous friction (14 % on 0.2-1
