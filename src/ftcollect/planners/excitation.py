@@ -29,9 +29,8 @@ from ftcollect.planners.motion_check import check_trajectory
 from ftcollect.planners.timing import JointLimits, JointTrajectory
 
 # the search checks one period of the periodic part, every 50 ms (a 1 Hz sinusoid, the top
-# harmonic by default, moves
-# 1.2 % of its amplitude about its extreme in 25 ms); the chosen scales are then checked on
-# every sample of the whole windowed trajectory
+# harmonic by default, moves 1.2 % of its amplitude about its extreme in 25 ms); the chosen
+# scales are then checked on every sample of the whole windowed trajectory
 _SEARCH_STEP = 0.05
 _BISECTIONS = 12
 _SWEEPS = 5
