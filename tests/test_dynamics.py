@@ -248,12 +248,12 @@ def test_identification_recovers_the_drives_of_the_simulator(ideal, identified):
 
 def test_an_exciting_trajectory_beside_fsds_identifies_the_viscous_friction(ideal):
     """fsds and excite together (excite's Fourier series sweeps every speed up to half the
-    joints' limits): viscous friction within 5 % (measured within 3.0 % over seed offsets 0,
+    joints' limits): viscous friction within 5 % (measured within 3.7 % over seed offsets 0,
     1000, 2017 and 3000; joint 2, whose viscous torque of under 0.4 Nm sits beside 30 Nm of
-    gravity, 1.2-3.0 %), Coulomb within 5 % (measured within 2.6 %), the torque constants
-    within 1 %, and each joint's acceleration lag in the current found at 1-10 ms (measured
-    1.4-5.2 ms; the velocity at the sampling instant, measured with the simulator's true
-    velocity, is that of 1.8-2.9 ms earlier at the class's nominal posture: identify.py)."""
+    gravity, 0.4-3.7 %), Coulomb within 5 % (measured within 2.5 %), the torque constants
+    within 1 % (measured within 0.1 %), and each joint's acceleration lag in the current
+    found at 1-10 ms (measured 1.3-5.5 ms; the velocity at the sampling instant, measured with the simulator's true
+    velocity, is that of 1.8-3.3 ms earlier by joint and posture: identify.py)."""
     root, desc, release = ideal
     drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive
     run = identify(release, "fsds_ik1,excite_ik1", IdentifyConfig(), root / "gmo-excite")
@@ -273,7 +273,7 @@ def test_hands_off_data_alone_identifies_with_the_cad_prior_setting_the_scale(id
     """excite alone has no external torque: the torque equation is homogeneous, so a fit
     could shrink every parameter towards zero. The CAD prior sets the scale instead (prior
     weights above 0 only, chosen on the residual in current units): the torque constants
-    within 5 % (measured within 2.0 % over the four seed offsets), and a prior grid of 0
+    within 5 % (measured within 1.7 % over the four seed offsets), and a prior grid of 0
     alone is refused."""
     root, desc, release = ideal
     drive = RobotModel.load(SceneConfig(robot=str(desc), tool="sphere50")).params.drive

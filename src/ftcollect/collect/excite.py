@@ -1,13 +1,14 @@
 """excite: the identification recipe. Hands off, the arm runs an exciting trajectory (finite
 Fourier series per joint, planners/excitation.py) around a random posture of one IK class,
-sized to the class's box, the joint limits and the recipe's speed limits, so that
+sized to the class's region, the joint limits and the recipe's speed limits, so that
 `ftcollect identify` separates what fsds's planned moves at one cruise speed leave
 entangled: viscous from Coulomb friction, and the inertial parameters from each other.
 
 Each episode: several random postures of the class are drawn and the trajectory around each
-is sized and checked before the arm moves (every sample within the joint limits, speed and
-acceleration limits, collision-free, the tool tip inside the box with the safety monitor's
-margin, on the class's IK branch); the posture that lets the joints move furthest is taken.
+is sized and checked before the robot is connected (every sample within the joint limits
+less `joint_clearance`, the speed and acceleration limits, collision-free, the tool tip
+within the class's box grown by the safety monitor's margin less `clearance`, on the
+class's IK branch); the posture that lets the joints move furthest is taken.
 A planned, unrecorded move goes there, the recorded still hold tares the F/T sensor, and the
 trajectory runs until spec.frames are recorded, ending at rest where it began. Runs on any
 Robot + Operator pair a backend builds.
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ftcollect.collect.config import RecipeConfig
-from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec, check_region
+from ftcollect.collect.episode import STOPS, Episode, EpisodeResult, EpisodeSpec, check_region
 from ftcollect.collect.phases.moves import approach, hold_still, setpoints
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.errors import RecipeError
@@ -38,6 +39,12 @@ class ExciteConfig(RecipeConfig):
     ramp_s: float = 2.5                # s over which the motion rises from rest and falls back
     centres: int = 4                   # random postures tried per episode (the furthest-moving is run)
     min_scale: float = 0.05            # a joint moving less than this share of its limits is no excitation
+    approach_fraction: float | None = 0.3   # the unrecorded move to the centre, as hgds's
+    # what the excitation keeps clear of where the safety monitor stops the arm (the class's
+    # box grown by its workspace margin; the joint limits), for the servo's tracking error
+    clearance: float = 0.02            # m
+    joint_clearance: float = 0.05      # rad
+    max_frequency: float = 2.0         # Hz: the top harmonic, well below the servo's bandwidth
 
 
 def plan_excitation(ep: Episode, config: ExciteConfig, count: int, sampler: PoseSampler,
@@ -46,12 +53,13 @@ def plan_excitation(ep: Episode, config: ExciteConfig, count: int, sampler: Pose
     config.centres random postures, every setpoint checked; RecipeError when no posture lets
     every joint move."""
     c = ep.ik_class
+    limits = ep.model.position_limits + np.array([config.joint_clearance, -config.joint_clearance])
+    check = ExcitationCheck(limits, ep.limits, ep.checker, ep.tip, ep.box,
+                            max(ep.monitor.limits.workspace_margin - config.clearance, 0.0),
+                            lambda q: classify(q, classes, ep.ik) == c.id)
     best: tuple[float, FourierExcitation, np.ndarray] | None = None
     for _ in range(config.centres):
         centre = sampler.sample().q
-        check = ExcitationCheck(ep.model.position_limits, ep.limits, ep.checker, ep.tip, ep.box,
-                                ep.monitor.limits.workspace_margin,
-                                lambda q: classify(q, classes, ep.ik) == c.id)
         excitation = FourierExcitation.random(centre, ep.limits, ep.rng, harmonics=config.harmonics,
                                               base_frequency=config.base_frequency, ramp_s=config.ramp_s)
         scale = fit_scales(excitation, check, ep.period, count)
@@ -63,23 +71,33 @@ def plan_excitation(ep: Episode, config: ExciteConfig, count: int, sampler: Pose
     if best is None:
         raise RecipeError(f"IK class {c.id}: no posture of {config.centres} drawn lets every joint move "
                           f"{100 * config.min_scale:g} % of its limits inside the class's box; give the class a "
-                          "larger box or raise --centres")
+                          "larger box, or draw more postures (ExciteConfig.centres)")
     return best[1], best[2], best[1].sample(best[2], ep.period, count)
 
 
 def run_episode(config: ExciteConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
-    """One episode: the excitation planned and checked, to its centre (not recorded), the still
-    hold (the F/T tare), then the excitation until spec.frames are recorded."""
+    """One episode: the excitation planned and checked before the robot is connected (seconds
+    of checks a real arm's link need not wait through), then to its centre (not recorded),
+    the still hold (the F/T tare), and the excitation until spec.frames are recorded."""
     classes = load_ik_classes(config.classes_file, config.robot)
     c = get_class(classes, config.ik_class)
-    with Episode("excite", config, spec, out_dir, backend, c, c.scene(config.tool, holes=False)) as ep:
-        sampler = PoseSampler(c, classes, ep.model, seed=spec.seed, checker=ep.checker)
-        still = int(round(config.still_s / ep.period))
-        count = spec.frames - still
+    ep = Episode("excite", config, spec, out_dir, backend, c, c.scene(config.tool, holes=False))
+    still = int(round(config.still_s / ep.period))
+    count = spec.frames - still
+    planned: tuple[FourierExcitation, np.ndarray, JointTrajectory] | None = None
+    refused: Exception | None = None
+    try:
         if count < 2:
             raise RecipeError(f"an excite episode of {spec.frames} frames leaves no time to move after its "
                               f"{still}-frame still hold: record more frames per episode")
-        excitation, scale, traj = plan_excitation(ep, config, count, sampler, classes)
+        sampler = PoseSampler(c, classes, ep.model, seed=spec.seed, checker=ep.checker)
+        planned = plan_excitation(ep, config, count, sampler, classes)
+    except STOPS as exc:                      # no posture, no room: the episode's stop
+        refused = exc
+    with ep:
+        if refused is not None or planned is None:
+            raise refused or RecipeError("no excitation planned")     # the episode's stop, logged
+        excitation, scale, traj = planned
         approach(ep, excitation.centre, "the excitation's centre", seed=spec.seed)
         ep.start()
         ep.event("excitation", centre=excitation.centre.tolist(), scale=scale.tolist(),
@@ -96,6 +114,11 @@ def check_run(config: ExciteConfig) -> None:
         raise RecipeError(f"excite needs at least one harmonic, one centre and a positive base frequency and "
                           f"ramp; got harmonics={config.harmonics}, base_frequency={config.base_frequency}, "
                           f"ramp_s={config.ramp_s}, centres={config.centres}")
+    top = config.harmonics * config.base_frequency
+    if top > config.max_frequency:
+        raise RecipeError(f"excite's top harmonic would be {top:g} Hz ({config.harmonics} x {config.base_frequency:g} "
+                          f"Hz), above {config.max_frequency:g} Hz: the servo would not follow it as planned; lower "
+                          "--base-frequency or --harmonics")
     check_region(config)
 
 

@@ -11,7 +11,7 @@ the first `ramp_s` seconds and falls back over the last, so the motion starts an
 on the centre with zero acceleration. Each joint's scale s_j is the largest (of its own speed
 and acceleration limits) for which every sample passes the check a recorded motion must pass
 (planners/motion_check.py: joint limits, speeds, collisions, the tool tip inside the IK
-class's box) and stays on the class's IK branch. Unlike the planned rest-to-rest moves of
+class's box grown by the check's margin) and stays on the class's IK branch. Unlike the planned rest-to-rest moves of
 fsds, whose cruise speed makes the viscous friction column nearly a multiple of the Coulomb
 column, the sinusoids sweep every speed up to the limit, so viscous and Coulomb friction
 separate.
@@ -179,7 +179,7 @@ def fit_scales(excitation: FourierExcitation, check: ExcitationCheck, period: fl
         if low < 1e-3:
             return np.zeros(n)
     high = 1.0
-    for _ in range(8):                       # within 0.4 % of the largest common factor that passes
+    for _ in range(8):                       # within 1/256 of the bracket [low, 1] found above
         mid = (low + high) / 2
         low, high = (mid, high) if whole(mid) else (low, mid)
     return scale * low
