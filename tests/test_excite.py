@@ -108,8 +108,8 @@ def test_the_cli_records_a_hands_off_excitation_inside_the_class(tmp_path, seed_
     c = get_class(classes, 1)
     ik = ArmIK(RobotModel.load(c.scene("sphere50", holes=False)))
     tips = np.array([ik.forward(x)[1] for x in q[::5]])
-    # inside the class's box grown by the safety monitor's margin, as the check required,
-    # with the servo's tracking error beside it
-    margin = SafetyLimits().workspace_margin + 0.002
+    # inside the class's box grown by the safety monitor's margin less the recipe's clearance,
+    # as the check required, with the servo's tracking error (under 2 mm) beside it
+    margin = SafetyLimits().workspace_margin - ExciteConfig().clearance + 0.002
     assert (tips >= c.box_min - margin).all() and (tips <= c.box_max + margin).all()
     assert "excite" in CliRunner().invoke(main, ["info", str(path)]).output
