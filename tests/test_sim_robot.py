@@ -371,3 +371,48 @@ def test_constraint_sleep_keeps_joint_limits_exact(sphere, seed_offset):
     hi = sphere.position_limits[4, 1]
     assert awake[:, 4].max() > hi                           # the limit constraint did engage
     np.testing.assert_array_equal(asleep, awake)
+
+
+def _velocity_lag(model: RobotModel, start: np.ndarray, frequency: float) -> np.ndarray:
+    """Per joint, alone on a sinusoid (0.1 rad) from `start`: δ (s) in q̇(t_k) = q̇_cd(t_k) −
+    δ q̈, the true velocity at each sample against the central difference of the sampled
+    positions (a least-squares slope over the last 2.5 s of 4 s)."""
+    period, w = 0.01, 2 * np.pi * frequency
+    lags = []
+    with SimRobot(model, control_period=period, start=start) as robot:
+        q0 = robot.read_state().position.copy()
+        for j in range(6):
+            positions, velocities = [], []
+            for k in range(1, 401):
+                q, qd = q0.copy(), np.zeros(6)
+                q[j] += 0.1 * (1 - np.cos(w * k * period))
+                qd[j] = 0.1 * w * np.sin(w * k * period)
+                robot.send_setpoint(q, velocity=qd)
+                robot.step()
+                truth = robot.truth()
+                positions.append(truth.position[j])
+                velocities.append(truth.velocity[j])
+            for _ in range(60):
+                robot.send_setpoint(q0)
+                robot.step()
+            p, v = np.array(positions), np.array(velocities)
+            central = (p[2:] - p[:-2]) / (2 * period)
+            accel = (p[2:] - 2 * p[1:-1] + p[:-2]) / period ** 2
+            a, dv = accel[150:], (v[1:-1] - central)[150:]
+            lags.append(-float(a @ dv / (a @ a)))
+    return np.array(lags)
+
+
+def test_the_velocity_at_the_sampling_instant_trails_the_sampled_positions(sphere):
+    """The servo follows each period's new setpoint within the period, so the true velocity at
+    a sample is that of a few ms before what the positions give (the acceleration lag that
+    identify fits: dynamics/identify.py): 1-5 ms per joint at home and at IK class 1's
+    nominal posture (measured 1.8-3.3 ms), the same at 0.5 and 1 Hz (a lag, not a filter's
+    phase; measured within 1 %)."""
+    from ftcollect.planners import get_class, load_ik_classes
+
+    nominal = np.asarray(get_class(load_ik_classes(), 1).nominal)
+    for start in (sphere.home(), nominal):
+        slow, fast = _velocity_lag(sphere, start, 0.5), _velocity_lag(sphere, start, 1.0)
+        assert ((slow > 1e-3) & (slow < 5e-3)).all(), slow
+        np.testing.assert_allclose(fast, slow, rtol=0.05)
