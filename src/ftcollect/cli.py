@@ -202,8 +202,8 @@ def _interruptible(command):
     return run
 
 
-def _recipe_options(tool: str):
-    """The options every collection recipe takes."""
+def _recipe_options(tool: str, out: str | None = "logs", seed: int = 0):
+    """The options every collection recipe takes (`out`: --out's default; None: required)."""
     return _options(
         _interruptible,
         click.option("--ik-class", type=int, required=True, help="IK class id (see the class file)."),
@@ -213,8 +213,9 @@ def _recipe_options(tool: str):
                      help="Frames to record (instead of --duration)."),
         click.option("--episode", "episode_s", default="60s", show_default=True,
                      help="Length of one episode (one log), as --duration."),
-        click.option("--seed", type=int, default=0, show_default=True),
-        click.option("--out", "out_dir", type=click.Path(file_okay=False), default="logs", show_default=True),
+        click.option("--seed", type=int, default=seed, show_default=True),
+        click.option("--out", "out_dir", type=click.Path(file_okay=False), default=out, show_default=out is not None,
+                     required=out is None),
         click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
                      help="Episodes run at once, one process each (at most the CPU cores help)."),
         click.option("--control-rate", type=click.FloatRange(min=1.0), default=None,
@@ -551,6 +552,137 @@ def pids(push: float, max_offset: float, max_tilt: float, **common: Any) -> None
 
     _run_recipe("pids", PidsConfig, collect_pids, common, push=push, max_offset=max_offset / 1000,
                 max_tilt_deg=max_tilt)
+
+
+@main.group("experiment")
+def experiment_group() -> None:
+    """The paper's validation experiments, an estimator in the loop and the F/T sensor measuring."""
+
+
+def _experiment_options(tool: str):
+    """A recipe's options (--out required; seed 1000: not the recipes' default, so that the
+    experiment's motions are not among a model's training ones) and the estimators."""
+    return _options(
+        _recipe_options(tool, out=None, seed=1000),
+        click.option("--estimator", "estimators", multiple=True, required=True,
+                     help="A run directory of train, finetune or identify (exported first with ftcollect export), or "
+                          "zero (an estimator that says zero: the control); repeat for several side by side."),
+    )
+
+
+def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, sensor_run: bool,
+                    **options: Any) -> None:
+    """Each run of an experiment (every estimator observed on every frame; the loop closed
+    on the sensor, then on each estimator in turn) through the recipes' runner (_run_recipe:
+    the simulator, or a real arm after its rehearsal), then its tables and outcome."""
+    from pathlib import Path
+
+    from ftcollect.experiments.estimators import SENSOR, artefact, labels_of
+    from ftcollect.experiments.report import report
+
+    out = Path(common["out_dir"])
+    if out.exists() and any(out.iterdir()):
+        raise click.UsageError(f"--out {out} is not empty: an experiment writes into an empty directory")
+    specs = [s for s in common.pop("estimators")]
+    if SENSOR in specs:                         # ft is the sensor run, not an estimator
+        specs.remove(SENSOR)
+        sensor_run = True
+    arts = tuple(artefact(s) for s in specs)
+    labels = tuple(labels_of(specs))
+    controllers = ["none"] if name == "free-motion" else ([SENSOR] if sensor_run else []) + list(labels)
+    for controller in controllers:
+        where = out / ("logs" if name == "free-motion" else Path("runs") / controller)
+        if name != "free-motion":
+            click.echo(f"{name}: the force loop closed on {'the F/T sensor' if controller == SENSOR else controller}")
+        _run_recipe(name, config_type, collect, {**common, "out_dir": str(where)},
+                    estimators=arts, labels=labels, controller=controller, **options)
+    r = report(out, name)
+    click.echo("")
+    click.echo(r.table)
+    click.echo(r.outcome)
+    click.echo(f"wrote {out}/table.md, table.csv, rmse_all.csv, outcome.md, outcome.json and figures/")
+    for controller in r.failed:
+        if controller != "none":
+            click.echo(f"FAILED: the {name} task with {controller} in the loop (outcome.md says how)", err=True)
+
+
+@experiment_group.command("free-motion")
+@_experiment_options("sphere50")
+def experiment_free_motion(**common: Any) -> None:
+    """Table II: fsds's motions and pushes on unseen seeds, every estimator online side by side."""
+    from ftcollect.experiments.free_motion import FreeMotionConfig, collect_free_motion
+
+    common["duration"] = common["duration"] or ("2m" if common["frames"] is None else None)
+    _run_experiment("free-motion", FreeMotionConfig, collect_free_motion, common, sensor_run=False)
+
+
+@experiment_group.command("spiral")
+@_experiment_options("pin20")
+@click.option("--force", type=click.FloatRange(min=0.1), default=20.0, show_default=True, help="N, the normal reference.")
+@click.option("--contact-angle", "contact_angle_deg", type=click.FloatRange(0.0, 30.0), default=10.0,
+              show_default=True, help="Degrees of the pin's tilt from the plate's normal.")
+@click.option("--hold", "hold_s", default="5s", show_default=True, help="Pressed and still before the spiral.")
+@click.option("--turns", type=click.FloatRange(min=0.1), default=2.0, show_default=True)
+@click.option("--pitch", type=click.FloatRange(min=0.001), default=10.0, show_default=True,
+              help="mm between the spiral's turns.")
+@click.option("--no-sensor-run", is_flag=True, help="Leave out the reference run closed on the F/T sensor.")
+def experiment_spiral(force: float, contact_angle_deg: float, hold_s: str, turns: float, pitch: float,
+                      no_sensor_run: bool, **common: Any) -> None:
+    """Table III: press to 20 N at 10 degrees, hold, slide along a spiral; sensorless."""
+    from ftcollect.experiments.spiral import SpiralConfig, collect_spiral
+
+    if common["duration"] is None and common["frames"] is None:
+        common["duration"] = common["episode_s"]               # one spiral per run
+    _run_experiment("spiral", SpiralConfig, collect_spiral, common, sensor_run=not no_sensor_run, force=force,
+                    contact_angle_deg=contact_angle_deg, hold_s=_parse_duration(hold_s, "--hold"), turns=turns,
+                    pitch=pitch / 1000)
+
+
+@experiment_group.command("guide")
+@_experiment_options("sphere50")
+@click.option("--no-sensor-run", is_flag=True, help="Leave out the reference run closed on the F/T sensor.")
+def experiment_guide(no_sensor_run: bool, **common: Any) -> None:
+    """Table IV: the hand guides the tool under admittance control on the estimate."""
+    from ftcollect.experiments.guide import GuideConfig, collect_guide
+
+    if common["duration"] is None and common["frames"] is None:
+        common["duration"] = common["episode_s"]
+    _run_experiment("guide", GuideConfig, collect_guide, common, sensor_run=not no_sensor_run)
+
+
+@experiment_group.command("insert")
+@_experiment_options("pin20")
+@click.option("--trials", type=click.IntRange(min=1), default=10, show_default=True,
+              help="Insertion trials per run, one episode each (--episode: each trial's time).")
+@click.option("--misalignment", type=click.Choice(["up-to", "max"]), default="up-to", show_default=True,
+              help="up-to: offset and tilt drawn up to --max-offset and --max-tilt (as pids); max: exactly those, "
+                   "in random directions (the paper's trials).")
+@click.option("--max-offset", type=click.FloatRange(min=0.0), default=2.0, show_default=True, help="mm.")
+@click.option("--max-tilt", type=click.FloatRange(min=0.0, max=10.0), default=5.0, show_default=True, help="degrees.")
+@click.option("--no-sensor-run", is_flag=True, help="Leave out the reference run closed on the F/T sensor.")
+def experiment_insert(trials: int, misalignment: str, max_offset: float, max_tilt: float, no_sensor_run: bool,
+                      **common: Any) -> None:
+    """Table V: pin insertion with the estimate in the loop; depth per trial, successes."""
+    from ftcollect.experiments.insert import InsertConfig, collect_insert
+
+    if common["duration"] is not None or common["frames"] is not None:
+        raise click.UsageError("insert runs --trials trials of --episode each: leave out --duration and --frames")
+    period = 1.0 / (common["control_rate"] or 100.0)
+    common["frames"] = trials * max(1, int(round(_parse_duration(common["episode_s"], "--episode") / period)))
+    _run_experiment("insert", InsertConfig, collect_insert, common, sensor_run=not no_sensor_run,
+                    misalignment=misalignment, max_offset=max_offset / 1000, max_tilt_deg=max_tilt)
+
+
+@experiment_group.command("report")
+@click.argument("directory", type=click.Path(exists=True, file_okay=False))
+@click.option("--experiment", type=click.Choice(["free-motion", "spiral", "guide", "insert"]), required=True)
+def experiment_report(directory: str, experiment: str) -> None:
+    """Write an experiment's tables, outcome and figures again from what its episodes left."""
+    from ftcollect.experiments.report import report
+
+    r = report(directory, experiment)
+    click.echo(r.table)
+    click.echo(r.outcome)
 
 
 @main.command("serve-sim")

@@ -206,3 +206,7 @@ class ExportError(FtcollectError):
 
 class EstimatorError(FtcollectError):
     """An exported estimator cannot be loaded or run."""
+
+
+class ExperimentError(FtcollectError):
+    """An experiment cannot run as asked, or its outputs cannot be read."""

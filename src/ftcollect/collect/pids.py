@@ -80,23 +80,27 @@ class PidsConfig(RecipeConfig):
     approach_fraction: float | None = 0.1    # as slowly as it moves: the start is 2 cm above a hole
 
 
-def _class_with_holes(config: PidsConfig) -> IKClass:
+def class_with_holes(config: PidsConfig) -> IKClass:
     c = get_class(load_ik_classes(config.classes_file, config.robot), config.ik_class)
     if not c.holes:
         raise RecipeError(f"IK class {c.id} has no holes: pids needs one (holes = [...] in the class file)")
     return c
 
 
-def _start_pose(ep: Episode, config: PidsConfig, c: IKClass, hole: Hole) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                                                  dict[str, Any]]:
+def start_pose(ep: Episode, config: PidsConfig, c: IKClass, hole: Hole, *, exact: bool = False
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
     """(R, p, q) of a trial's start start_height above the hole, misaligned by a random
-    offset and tilt; and what was drawn. q is the pose PRE_HEIGHT above it, planned to (the
+    offset and tilt (up to max_offset and max_tilt_deg; `exact`: those sizes, in random
+    directions); and what was drawn. q is the pose PRE_HEIGHT above it, planned to (the
     planner keeps 5 mm from the fixtures)."""
     rng = ep.rng
     for _ in range(50):
         a = rng.uniform(0, 2 * np.pi)
-        offset = rng.uniform(0, config.max_offset) * np.array([np.cos(a), np.sin(a), 0.0])
-        tilt = np.radians(rng.uniform(0, config.max_tilt_deg))
+        size = rng.uniform(0, 1, size=2)
+        if exact:
+            size[:] = 1.0
+        offset = size[0] * config.max_offset * np.array([np.cos(a), np.sin(a), 0.0])
+        tilt = np.radians(size[1] * config.max_tilt_deg)
         b = rng.uniform(0, 2 * np.pi)
         rot = DOWN @ pin.exp3(tilt * np.array([np.cos(b), np.sin(b), 0.0]))
         rim = np.asarray(hole.pos, dtype=float)
@@ -115,11 +119,11 @@ def _start_pose(ep: Episode, config: PidsConfig, c: IKClass, hole: Hole) -> tupl
 def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
     """One episode: above the first hole (not recorded), the still hold (the F/T tare), then
     insertion trials hole after hole until spec.frames are recorded."""
-    c = _class_with_holes(config)
+    c = class_with_holes(config)
     with Episode("pids", config, spec, out_dir, backend, c, c.scene(config.tool), reference_frame="pin_tip",
                  counts=("trials", "inserted", "failed", "unreachable", "unfinished")) as ep:
         holes = list(c.holes)
-        rot, p_start, q_start, drawn = _start_pose(ep, config, c, holes[0])
+        rot, p_start, q_start, drawn = start_pose(ep, config, c, holes[0])
         approach(ep, q_start, "the first hole")
         ep.start()
         source = hold_still(ep, q_start)
@@ -128,7 +132,7 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
         while not ep.done:
             hole = holes[ep.counts["trials"] % len(holes)]
             if ep.counts["trials"] > 0:
-                rot, p_start, q_start, drawn = _start_pose(ep, config, c, hole)
+                rot, p_start, q_start, drawn = start_pose(ep, config, c, hole)
                 if not move(ep, q_start):
                     ep.counts["trials"] += 1           # unreachable this time: the next hole
                     ep.counts["unreachable"] += 1
@@ -160,5 +164,5 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 def collect_pids(config: PidsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                  progress: Progress | None = None) -> RunSummary:
     """Run all episodes (in `workers` processes) and return what they wrote."""
-    _class_with_holes(config)
+    class_with_holes(config)
     return collect(run_episode, "pids", config, out_dir, backend, workers=workers, progress=progress)

@@ -6,13 +6,14 @@ the safety monitor and records each sample; `run(setpoints)` takes any iterable 
 so that a recipe can feed planned trajectories or setpoints a controller computes from the
 last state through the same loop. The loop knows when the episode is done (`done`): its
 frames are recorded, or it stopped (a safety stop, a refused setpoint). Without a log it
-only moves the robot (an unrecorded approach). A Ctrl-C or SIGTERM (collect/interrupt.py)
-raises Interrupted at the next period's boundary.
+only moves the robot (an unrecorded approach). Its `observers` are called with every state
+it records, in order (an experiment's online estimators: one step per recorded period). A
+Ctrl-C or SIGTERM (collect/interrupt.py) raises Interrupted at the next period's boundary.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,8 @@ class TickLoop:
         self._truth = robot.true_external_wrench if isinstance(robot, GroundTruth) else None
         self._pause = robot.pause if isinstance(robot, Streaming) else None
         self._held = robot.held if isinstance(robot, Streaming) else None
+        # called with each recorded state after it is written (only where there is a log)
+        self.observers: list[Callable[[RobotState], None]] = []
 
     @property
     def done(self) -> bool:
@@ -88,6 +91,7 @@ class TickLoop:
         ran = 0
         held = self._held
         stop_requested = interrupt.requested
+        observers = self.observers
         for q, qd in setpoints:
             if stop_requested() is not None:
                 self._advance(frames)
@@ -122,6 +126,8 @@ class TickLoop:
                       qd if qd is not None else np.zeros_like(q), truth() if truth is not None else None,
                       reference, None if s.wrench_stamp is None else stamp_ns(s.wrench_stamp))
                 frames += 1
+                for observe in observers:
+                    observe(s)
                 if frames == end:
                     break
         self._advance(frames)
@@ -142,6 +148,8 @@ class TickLoop:
                 self.log.write_values(stamp_ns(s.stamp), s.position, s.current, s.wrench, q, np.zeros_like(q), None,
                                       self.reference, None if s.wrench_stamp is None else stamp_ns(s.wrench_stamp))
                 frames += 1
+                for observe in self.observers:
+                    observe(s)
                 if frames == end:
                     return frames, True
         return frames, False

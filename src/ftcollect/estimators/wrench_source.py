@@ -1,29 +1,75 @@
-"""A trained estimator as the force controller's WrenchSource: sensorless force control.
+"""A trained estimator as the force controller's WrenchSource: sensorless control.
 
 The estimator outputs what the datasets label, the external wrench on the tool in the F/T
 sensor frame with the tool's weight removed, so the controller (control/admittance.py)
 runs on it unchanged. It reads only the robot's joint positions and motor currents (or joint
 torques, for a model trained on them); handed the robot, it refuses one whose effort is not
 what the model was trained on before the first estimate.
+
+An online estimator must see every period, not only those a force controller asks about:
+its derivative filter, an LSTM's state and the momentum observer's integral all run on the
+stream of states. `observe(state)` steps it on one state and keeps the estimate; a tick
+loop calls it on every recorded state (TickLoop.observers), and `wrench(state, ...)` then
+returns the estimate of that state without stepping again (the states are matched by their
+stamp). Asked about a state it has not observed, it steps on it.
 """
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
 
-from ftcollect.estimators.estimator import Estimator
 from ftcollect.robot import Robot, RobotState
 
 
+class OnlineEstimator(Protocol):
+    """What an online wrench estimator does (Estimator; ZeroEstimator)."""
+
+    def step(self, q: np.ndarray, current: np.ndarray) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+    def check_robot(self, robot: Robot) -> None: ...
+
+
 class EstimatorWrenchSource:
-    """`wrench(state, rotation)` from `Estimator.step(q, current)`; call once per period.
+    """`wrench(state, rotation)` from `Estimator.step(q, current)`, one step per state.
     `robot`: the robot whose states it is given, checked against the model's effort
     (Estimator.check_robot: EstimatorError for a robot of the other effort)."""
 
-    def __init__(self, estimator: Estimator, robot: Robot | None = None) -> None:
+    def __init__(self, estimator: OnlineEstimator, robot: Robot | None = None) -> None:
         if robot is not None:
             estimator.check_robot(robot)
         self.estimator = estimator
+        self.latest = np.zeros(6)          # the estimate of the last state stepped on
+        self._stamp: float | None = None
+        self.steps = 0
+
+    def observe(self, state: RobotState) -> np.ndarray:
+        """Step the estimator on `state` (once per stamp) and return its estimate."""
+        if state.stamp != self._stamp:
+            self.latest = np.asarray(self.estimator.step(state.position, state.current), dtype=float)
+            self._stamp = state.stamp
+            self.steps += 1
+        return self.latest
 
     def wrench(self, state: RobotState, rotation: np.ndarray) -> np.ndarray:
-        return np.asarray(self.estimator.step(state.position, state.current), dtype=float)
+        return self.observe(state)
+
+
+class ZeroEstimator:
+    """An estimator that knows nothing: the wrench is always zero. The control an experiment
+    is run against (`--estimator zero`): a force-controlled task that passes with it does
+    not test force sensing."""
+
+    effort_quantity = "either"
+
+    def step(self, q: np.ndarray, current: np.ndarray) -> np.ndarray:
+        return np.zeros(6)
+
+    def reset(self) -> None:
+        pass
+
+    def check_robot(self, robot: Robot) -> None:
+        pass

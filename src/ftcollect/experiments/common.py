@@ -1,0 +1,84 @@
+"""What every experiment's episode does around its task: the estimators it observes, the
+wrench source that closes its force loop, and what it leaves beside its log.
+
+An experiment's config carries its estimators as artefact paths (experiments/estimators.py),
+so that worker processes load their own; `controller` names the one whose wrench closes the
+force loop, or `ft`, the sensor itself. The F/T sensor stays mounted throughout: it is the
+measurement every estimate is scored against, and the safety monitor's force ceiling.
+Each episode leaves NAME.mcap (the log, as a recipe's), NAME.trace.csv (experiments/trace.py)
+and NAME.outcome.json (what the task achieved, as its experiment measures it).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ftcollect.collect.episode import Episode
+from ftcollect.control.wrench import FTWrenchSource, WrenchSource
+from ftcollect.experiments.estimators import SENSOR, sources
+from ftcollect.experiments.trace import Trace, TraceData
+
+
+@dataclass(frozen=True)
+class Estimators:
+    """The fields an experiment's config adds to its recipe's."""
+
+    estimators: tuple[str, ...] = ()   # artefacts (estimators.artefact), each stepped on every frame
+    labels: tuple[str, ...] = ()       # one per estimator, as the tables name it
+    controller: str = SENSOR           # the label whose wrench closes the force loop; ft: the sensor
+
+
+def observe(ep: Episode, config: Estimators) -> Trace:
+    """Every estimator of `config` stepped on each recorded frame of the episode, and the frames kept."""
+    trace = Trace(ep.robot, sources(config.estimators, config.labels, ep.robot), ep.reference)
+    ep.loop.observers.append(trace)
+    return trace
+
+
+def loop_source(config: Estimators, trace: Trace, ft: FTWrenchSource) -> WrenchSource:
+    """The wrench the force controller runs on: the tared sensor, or the named estimator."""
+    return ft if config.controller == SENSOR else trace.sources[config.controller]
+
+
+def finish(ep: Episode, trace: Trace, ft: FTWrenchSource | None, outcome: dict[str, Any],
+           score: Callable[[TraceData], dict[str, Any]] | None = None) -> TraceData | None:
+    """After the episode: its trace written beside the log, the F/T measurement with the
+    episode's tare (the untared sensor when it stopped before the tare), and its outcome:
+    `outcome`, what the episode says of itself and what `score` measures on the trace;
+    None when it left no log."""
+    if not ep.written or not trace.rows:
+        return None
+    data = trace.finish(ep.model, ft if ft is not None else FTWrenchSource(ep.model.tool))
+    data.write(trace_path(ep.path))
+    if score is not None:
+        outcome.update(score(data))                  # the caller's dict, for its result's counts
+    record = {"controller": getattr(ep.config, "controller", SENSOR), "episode": ep.spec.index,
+              "frames": ep.frames, "stop": ep.stop, "tared": ft is not None, **outcome}
+    outcome_path(ep.path).write_text(json.dumps(record, indent=1, default=_plain) + "\n")
+    return data
+
+
+def trace_path(log: Path) -> Path:
+    return log.with_name(log.name.removesuffix(".mcap") + ".trace.csv")
+
+
+def outcome_path(log: Path) -> Path:
+    return log.with_name(log.name.removesuffix(".mcap") + ".outcome.json")
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return str(value)
+
+
+def rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else float("nan")
