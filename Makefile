@@ -5,7 +5,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench paper clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -48,5 +48,10 @@ test: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/bench_sim.py
 
+# the paper's whole study on the simulated arm -> benchmarks/results/paper.md (SCALE=0.1: a tenth)
+SCALE ?= 1
+paper: $(VENV)/.installed
+	$(BIN)/python benchmarks/reproduce_paper.py --scale $(SCALE)
+
 clean:
-	rm -rf $(VENV) build dist .pytest_cache $(DEMO)
+	rm -rf $(VENV) build dist .pytest_cache $(DEMO) paper-study

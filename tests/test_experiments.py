@@ -210,3 +210,16 @@ def test_the_loop_steps_an_estimator_once_per_recorded_frame(sphere):
                 # the controller asks about the state the loop just recorded: no second step
                 assert source.wrench(robot.read_state(), np.eye(3))[0] == k + 1
     assert Counting.steps == 5
+
+
+def test_tare_estimate_takes_the_hold_mean_off_the_loop_estimate(runs, tmp_path):
+    out = tmp_path / "tared"
+    r = _experiment(runs, "spiral", out, "--tare-estimate", "--no-sensor-run", estimators=("mlp256",))
+    assert r.exit_code == 0, r.output
+    (run,) = load_runs(out)
+    offset = np.array(run.outcomes[0]["estimate_offset"])
+    trace = run.traces[0]
+    still = trace.phase == "still"
+    assert still.sum() == 100                                   # the 1 s tare hold
+    np.testing.assert_allclose(offset, trace.estimates["mlp256"][still].mean(axis=0), rtol=1e-4, atol=1e-4)
+    assert np.abs(offset[:3]).max() > 0.05                      # an estimator has a bias to take off

@@ -567,6 +567,10 @@ def _experiment_options(tool: str):
         click.option("--estimator", "estimators", multiple=True, required=True,
                      help="A run directory of train, finetune or identify (exported first with ftcollect export), or "
                           "zero (an estimator that says zero: the control); repeat for several side by side."),
+        click.option("--tare-estimate", is_flag=True,
+                     help="Close the loop on the estimate less its mean over the tare hold (where the external "
+                          "wrench is zero), as the F/T sensor's bias is removed; the tables score the estimate "
+                          "itself."),
     )
 
 
@@ -584,6 +588,7 @@ def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str,
     if out.exists() and any(out.iterdir()):
         raise click.UsageError(f"--out {out} is not empty: an experiment writes into an empty directory")
     specs = [s for s in common.pop("estimators")]
+    options["tare_estimate"] = common.pop("tare_estimate")
     if SENSOR in specs:                         # ft is the sensor run, not an estimator
         specs.remove(SENSOR)
         sensor_run = True

@@ -23,6 +23,7 @@ from ftcollect.collect.episode import Episode
 from ftcollect.control.wrench import FTWrenchSource, WrenchSource
 from ftcollect.experiments.estimators import SENSOR, sources
 from ftcollect.experiments.trace import Trace, TraceData
+from ftcollect.robot import RobotState
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,9 @@ class Estimators:
     estimators: tuple[str, ...] = ()   # artefacts (estimators.artefact), each stepped on every frame
     labels: tuple[str, ...] = ()       # one per estimator, as the tables name it
     controller: str = SENSOR           # the label whose wrench closes the force loop; ft: the sensor
+    # the loop's estimate less its mean over the tare hold (the external wrench is zero there,
+    # as the F/T sensor's tare takes it), as the sensor's bias is removed
+    tare_estimate: bool = False
 
 
 def observe(ep: Episode, config: Estimators) -> Trace:
@@ -42,8 +46,28 @@ def observe(ep: Episode, config: Estimators) -> Trace:
 
 
 def loop_source(config: Estimators, trace: Trace, ft: FTWrenchSource) -> WrenchSource:
-    """The wrench the force controller runs on: the tared sensor, or the named estimator."""
-    return ft if config.controller == SENSOR else trace.sources[config.controller]
+    """The wrench the force controller runs on: the tared sensor, or the named estimator
+    (less its mean over the tare hold, with tare_estimate). Called after the hold."""
+    if config.controller == SENSOR:
+        return ft
+    source = trace.sources[config.controller]
+    if not config.tare_estimate:
+        return source
+    k = list(trace.sources).index(config.controller)
+    still = [e[k] for (_, phase, *_), e in zip(trace.rows, trace.estimates) if phase == "still"]
+    offset = np.mean(still, axis=0) if still else np.zeros(6)
+    trace.offsets[config.controller] = offset
+    return _Less(source, offset)
+
+
+class _Less:
+    """A wrench source less a constant offset."""
+
+    def __init__(self, source: WrenchSource, offset: np.ndarray) -> None:
+        self.source, self.offset = source, np.asarray(offset, dtype=float)
+
+    def wrench(self, state: RobotState, rotation: np.ndarray) -> np.ndarray:
+        return self.source.wrench(state, rotation) - self.offset
 
 
 def finish(ep: Episode, trace: Trace, ft: FTWrenchSource | None, outcome: dict[str, Any],
@@ -59,7 +83,8 @@ def finish(ep: Episode, trace: Trace, ft: FTWrenchSource | None, outcome: dict[s
     if score is not None:
         outcome.update(score(data))                  # the caller's dict, for its result's counts
     record = {"controller": getattr(ep.config, "controller", SENSOR), "episode": ep.spec.index,
-              "frames": ep.frames, "stop": ep.stop, "tared": ft is not None, **outcome}
+              "frames": ep.frames, "stop": ep.stop, "tared": ft is not None,
+              "estimate_offset": trace.offsets.get(getattr(ep.config, "controller", SENSOR)), **outcome}
     outcome_path(ep.path).write_text(json.dumps(record, indent=1, default=_plain) + "\n")
     return data
 

@@ -44,6 +44,7 @@ class Trace:
         self.phase = "still"                     # set by the experiment as it goes
         self.rows: list[tuple[float, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         self.estimates: list[np.ndarray] = []
+        self.offsets: dict[str, np.ndarray] = {}   # label -> what the loop took off its estimate
 
     def __call__(self, s: RobotState) -> None:
         truth = self._truth() if self._truth is not None else NAN6

@@ -43,7 +43,8 @@ class TrainConfig:
     patience: int = 8            # epochs without a better validation loss before stopping
     device: str = "auto"
     # sequence models: each epoch draws 1/stride of the windows (neighbouring windows
-    # share 99 of 100 frames, so an epoch of all of them mostly repeats itself)
+    # share 99 of 100 frames, so an epoch of all of them mostly repeats itself), and is
+    # validated on every stride-th validation window (the same ones each epoch)
     stride: int = 1
 
     def as_dict(self) -> dict:
@@ -99,12 +100,15 @@ class Tensors:
         return self.x[ends[:, None] + self._offsets], self.y[ends]
 
 
-def evaluate_loss(net: nn.Module, data: Tensors, batch_size: int = 8192) -> float:
+def evaluate_loss(net: nn.Module, data: Tensors, batch_size: int = 8192, stride: int = 1) -> float:
+    """Mean squared error over the samples of `data`; `stride`: over every stride-th (a fixed
+    subset: a sequence model's validation windows, neighbours sharing all but one frame)."""
     net.eval()
     total, n = 0.0, 0
+    ends = data.ends[::stride]
     with torch.no_grad():
-        for start in range(0, len(data), batch_size):
-            x, y = data.batch(data.ends[start:start + batch_size])
+        for start in range(0, len(ends), batch_size):
+            x, y = data.batch(ends[start:start + batch_size])
             total += float(((net(x) - y) ** 2).sum())
             n += y.numel()
     return total / max(n, 1)
@@ -132,7 +136,7 @@ def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig,
             total += float(loss.detach()) * len(y)
         busy += time.perf_counter() - t0
         seen += len(order)
-        val_loss = evaluate_loss(net, val)
+        val_loss = evaluate_loss(net, val, stride=config.stride)
         row = Epoch(epoch, total / len(order), val_loss, time.perf_counter() - t0)
         curve.append(row)
         improved = val_loss < best
