@@ -175,6 +175,10 @@ def test_an_experiment_says_what_to_do_with_a_run_not_exported_or_an_out_in_use(
     assert r.exit_code == 2 and "not empty" in r.output
     r = CliRunner().invoke(main, ["experiment", "report", str(tmp_path / "c"), "--experiment", "guide"])
     assert r.exit_code == 1 and "holds no experiment" in r.output
+    # an estimator made at 100 Hz on a robot at 125 Hz: refused before anything runs
+    r = _experiment(runs, "guide", tmp_path / "d", "--control-rate", "125", estimators=("gmo",))
+    assert r.exit_code == 1 and "10 ms apart (100 Hz)" in r.output and "8 ms period" in r.output, r.output
+    assert not list((tmp_path / "d").rglob("*.mcap"))
 
 
 def test_the_spiral_is_archimedean_at_constant_speed():

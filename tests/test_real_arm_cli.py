@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 
@@ -182,3 +183,31 @@ def test_excite_on_the_arm_over_bcap_runs_its_checked_trajectory(tmp_path):
     names = [e["event"] for e in events]
     assert "excitation" in names and names[-1] == "excite_end"
     assert events[-1]["stop"] is None and events[-1]["frames"] == 1000
+
+
+def test_an_experiment_on_the_arm_over_bcap_runs_through_the_real_drivers(tmp_path):
+    """`ftcollect experiment` on a "real" arm: rehearsed on the simulator, then each run (the
+    loop closed on the sensor, then on the estimator) through the b-CAP and Net F/T drivers,
+    the F/T measuring; no simulator truth in its logs or traces."""
+    from ftcollect.experiments.trace import read_trace
+
+    with Served("bcap", "netft", extra=("--hands", "none")) as served:
+        r = _run("experiment", "guide", "--ik-class", "1", "--duration", "4s", "--episode", "4s", "--estimator", "zero",
+                 "--robot", served.robot, "--ft", served.ft, "--unattended", "--out", str(tmp_path / "exp"), *RELAXED)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.count("rehearsing the run on the simulator first") == 2
+    outcome = json.loads((tmp_path / "exp" / "outcome.json").read_text())["runs"]
+    assert set(outcome) == {"ft", "zero"}
+    for controller, run in outcome.items():
+        (episode,) = run["episodes"]
+        assert episode["frames"] == 500 and episode["stop"] is None, episode    # 4 s at 8 ms
+        (log,) = sorted((tmp_path / "exp" / "runs" / controller).glob("*.mcap"))
+        meta, events, topics, frames = _log(log)
+        assert not any(t.startswith("/sim/") for t in topics)
+        assert json.loads(meta["hardware"])["robot"]["vendor"] == "DENSO"
+        assert json.loads(meta["config"])["controller"] == controller
+        trace = read_trace(log.with_name(log.name.replace(".mcap", ".trace.csv")))
+        assert len(trace.t) == len(frames) == 500
+        assert np.isnan(trace.truth).all() and np.isfinite(trace.measured).all()
+    assert "FAILED: the guide task with zero in the loop" in r.stderr
+

@@ -60,6 +60,20 @@ def load(artefact_path: str) -> OnlineEstimator:
     return ZeroEstimator() if artefact_path == ZERO else Estimator(artefact_path, threads=1)
 
 
+def check_period(artefacts: tuple[str, ...], labels: tuple[str, ...], period: float) -> None:
+    """ExperimentError unless every estimator was trained at the robot's control period: it
+    derives q̇ and q̈ at the frame period it learned them at, and at another its inputs are
+    not what it learned. Before anything runs."""
+    for label, a in zip(labels, artefacts):
+        trained = getattr(load(a), "period", None)
+        if trained is not None and abs(trained - period) > 1e-9:
+            raise ExperimentError(
+                f"--estimator {label} was trained on frames {trained * 1e3:g} ms apart ({1 / trained:g} Hz), but the "
+                f"robot runs a {period * 1e3:g} ms period ({1 / period:g} Hz): its derivatives, and so its estimates, "
+                "would be off. Use a model trained on a release at the robot's own rate (its logs converted), or "
+                f"--control-rate {1 / trained:g} where the robot allows it")
+
+
 def sources(artefacts: tuple[str, ...], labels: tuple[str, ...], robot: Robot) -> dict[str, EstimatorWrenchSource]:
     """label -> a wrench source on each estimator, checked against the robot's effort."""
     return {label: EstimatorWrenchSource(load(a), robot) for label, a in zip(labels, artefacts)}

@@ -15,6 +15,7 @@ from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec, check
 from ftcollect.collect.fsds import FsdsConfig
 from ftcollect.collect.phases.moves import hold_still, planned_motions, run_unrecorded, setpoints
 from ftcollect.collect.pool import Progress, RunSummary, collect
+from ftcollect.experiments.estimators import check_period
 from ftcollect.experiments.common import Estimators, finish, observe
 from ftcollect.planners import PoseSampler, get_class, load_ik_classes
 from ftcollect.robot import Backend
@@ -49,4 +50,5 @@ def run_episode(config: FreeMotionConfig, spec: EpisodeSpec, out_dir: Path, back
 def collect_free_motion(config: FreeMotionConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                         progress: Progress | None = None) -> RunSummary:
     check_region(config)
+    check_period(config.estimators, config.labels, config.control_period)
     return collect(run_episode, "free-motion", config, out_dir, backend, workers=workers, progress=progress)

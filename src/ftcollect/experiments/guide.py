@@ -30,6 +30,7 @@ from ftcollect.collect.phases.force import comply
 from ftcollect.collect.phases.moves import approach, hold_still
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import AdmittanceGains, ForceController
+from ftcollect.experiments.estimators import check_period
 from ftcollect.experiments.common import Estimators, finish, loop_source, observe, rms
 from ftcollect.experiments.trace import TraceData
 from ftcollect.planners import IKClass, get_class, load_ik_classes
@@ -97,4 +98,5 @@ def _score(ep: Episode, cfg: GuideConfig, c: IKClass, data: TraceData) -> dict[s
 def collect_guide(config: GuideConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                   progress: Progress | None = None) -> RunSummary:
     get_class(load_ik_classes(config.classes_file, config.robot), config.ik_class)
+    check_period(config.estimators, config.labels, config.control_period)
     return collect(run_episode, "guide", config, out_dir, backend, workers=workers, progress=progress)

@@ -30,6 +30,7 @@ from ftcollect.collect.pids import PRE_HEIGHT, PidsConfig, class_with_holes, sta
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import ForceController
 from ftcollect.errors import RecipeError
+from ftcollect.experiments.estimators import check_period
 from ftcollect.experiments.common import Estimators, finish, loop_source, observe
 from ftcollect.experiments.trace import TraceData
 from ftcollect.robot import Backend
@@ -97,4 +98,5 @@ def _score(ep: Episode, cfg: InsertConfig, rim: float, data: TraceData, outcome:
 def collect_insert(config: InsertConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                    progress: Progress | None = None) -> RunSummary:
     class_with_holes(config)
+    check_period(config.estimators, config.labels, config.control_period)
     return collect(run_episode, "insert", config, out_dir, backend, workers=workers, progress=progress)

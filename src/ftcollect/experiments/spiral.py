@@ -34,6 +34,7 @@ from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.control.safety import SafetyLimits
 from ftcollect.errors import IKError, RecipeError
+from ftcollect.experiments.estimators import check_period
 from ftcollect.experiments.common import Estimators, finish, loop_source, observe, rms
 from ftcollect.experiments.trace import TraceData
 from ftcollect.planners import IKClass, get_class, load_ik_classes
@@ -207,4 +208,5 @@ def _score(ep: Episode, cfg: SpiralConfig, plane: Plane, data: TraceData, outcom
 def collect_spiral(config: SpiralConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
                    progress: Progress | None = None) -> RunSummary:
     get_class(load_ik_classes(config.classes_file, config.robot), config.ik_class)
+    check_period(config.estimators, config.labels, config.control_period)
     return collect(run_episode, "spiral", config, out_dir, backend, workers=workers, progress=progress)
