@@ -182,6 +182,8 @@ class Study:
                 for p in where.glob(f"{name.split()[-1].split('_')[0]}_ik{config.ik_class}_s{config.seed}_*"):
                     p.unlink()
             summary = self.stage(f"collect {name}", lambda: run(config, where, self.backend, workers=2))
+            if summary.interrupted:
+                raise SystemExit(f"interrupted by {summary.interrupted}: run the same command again to resume")
             self.facts[f"collect {name}"] = {"frames": summary.frames, "wall_s": summary.wall_s,
                                              "real_time": summary.real_time_factor}
             done.write_text(json.dumps(self.facts[f"collect {name}"]))
@@ -302,7 +304,9 @@ class Study:
             for controller in controllers:
                 c = replace(config, estimators=arts, labels=labels, controller=controller)
                 dest = where / ("logs" if controller == "none" else Path("runs") / controller)
-                self.stage(f"{experiment} ({controller})", lambda: run(c, dest, self.backend, workers=2))
+                summary = self.stage(f"{experiment} ({controller})", lambda: run(c, dest, self.backend, workers=2))
+                if summary.interrupted:
+                    raise SystemExit(f"interrupted by {summary.interrupted}: run the same command again to resume")
             report(where, experiment.removesuffix("-tared"))
         for experiment in plan:
             self.facts[experiment] = json.loads((self.out / "experiments" / experiment / "outcome.json").read_text())

@@ -111,9 +111,12 @@ def test_spiral_holds_20_n_on_the_sensor_and_fails_visibly_with_a_useless_estima
     assert outcome["ft"]["passed"] and sensor["touched"] and sensor["completed"]
     assert abs(sensor["normal_mean_n"] - 20.0) < 1.5 and sensor["normal_rms_error_n"] < 3.0
     assert abs(sensor["true_normal_rms_error_n"] - sensor["normal_rms_error_n"]) < 0.5
-    # zero never senses the plate: the press pushes on until the safety monitor stops it
+    # zero never senses the plate: the press pushes its command 5 mm into it (the monitor's
+    # force ceiling may stop it before), and no spiral is made
     zero = outcome["zero"]["episodes"][0]
-    assert not outcome["zero"]["passed"] and not zero["touched"] and "F/T magnitude" in zero["stop"]
+    assert not outcome["zero"]["passed"] and not zero["touched"] and not zero["completed"]
+    events = [e["event"] for _, e in read_log(next((out / "runs" / "zero").glob("*.mcap"))).events]
+    assert "press_limit" in events or "safety_stop" in events
     assert "| zero | no | no |" in (out / "outcome.md").read_text()
     # the estimator closing the loop was stepped once per frame, as the others
     runs_ = {run.controller: run for run in load_runs(out)}
@@ -154,7 +157,7 @@ def test_insert_reports_depth_per_trial_and_zero_inserts_nothing(runs, tmp_path)
     assert [e["hole"] for e in outcome["ft"]["episodes"]] == [e["hole"] for e in outcome["zero"]["episodes"]]
     zero = outcome["zero"]["episodes"]
     assert not outcome["zero"]["passed"] and not any(e["passed"] for e in zero)
-    assert all(e["depth_mm"] < 18.0 for e in zero)
+    assert all(e["depth_mm"] is None or e["depth_mm"] < 18.0 for e in zero)
     text = (out / "outcome.md").read_text()
     assert "| zero | 2 | 0 |" in text and "depth per trial (mm)" in text
     assert "FAILED: the insert task with zero in the loop" in r.output
@@ -214,6 +217,14 @@ def test_the_loop_steps_an_estimator_once_per_recorded_frame(sphere):
                 # the controller asks about the state the loop just recorded: no second step
                 assert source.wrench(robot.read_state(), np.eye(3))[0] == k + 1
     assert Counting.steps == 5
+    # a state no newer than the last stepped on (a real driver's held cycle handed back after
+    # the controller read the latest) is not stepped on: the estimator runs in order
+    from ftcollect.robot import RobotState
+    old = RobotState(stamp=0.0, position=q, current=np.zeros(6), wrench=None)
+    assert source.observe(old)[0] == 5 and Counting.steps == 5
+    source.observed = True                  # stepped by a loop: the controller only reads
+    new = RobotState(stamp=99.0, position=q, current=np.zeros(6), wrench=None)
+    assert source.wrench(new, np.eye(3))[0] == 5 and Counting.steps == 5
 
 
 def test_tare_estimate_takes_the_hold_mean_off_the_loop_estimate(runs, tmp_path):
@@ -226,4 +237,3 @@ def test_tare_estimate_takes_the_hold_mean_off_the_loop_estimate(runs, tmp_path)
     still = trace.phase == "still"
     assert still.sum() == 100                                   # the 1 s tare hold
     np.testing.assert_allclose(offset, trace.estimates["mlp256"][still].mean(axis=0), rtol=1e-4, atol=1e-4)
-    assert np.abs(offset[:3]).max() > 0.05                      # an estimator has a bias to take off

@@ -195,7 +195,7 @@ def test_an_experiment_on_the_arm_over_bcap_runs_through_the_real_drivers(tmp_pa
         r = _run("experiment", "guide", "--ik-class", "1", "--duration", "4s", "--episode", "4s", "--estimator", "zero",
                  "--robot", served.robot, "--ft", served.ft, "--unattended", "--out", str(tmp_path / "exp"), *RELAXED)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert r.stdout.count("rehearsing the run on the simulator first") == 2
+    assert r.stdout.count("rehearsing the run on the simulator first") == 1     # once, before the arm moves
     outcome = json.loads((tmp_path / "exp" / "outcome.json").read_text())["runs"]
     assert set(outcome) == {"ft", "zero"}
     for controller, run in outcome.items():

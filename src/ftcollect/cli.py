@@ -320,11 +320,14 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
         raise SystemExit(EXIT_STATUS.get(summary.interrupted, 1))
 
 
-def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any], **options: Any) -> None:
+def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, rehearse: str = "first",
+                episodes: int | None = None, **options: Any) -> None:
     """A recipe's config from the options every recipe takes (`common`) and its own, run on
     the simulator or a real arm with a progress bar, and what it did printed. A real arm's
     run is rehearsed on the simulator first (same config, same seed) and does not start when
-    an episode of the rehearsal stops early."""
+    an episode of the rehearsal stops early (`rehearse`: "first"; "only": the rehearsal
+    alone; "done": rehearsed already, run). `episodes`: that many episodes of --episode
+    each, at the robot's own rate (instead of --duration or --frames)."""
     import functools
 
     from ftcollect.collect.episode import episode_specs
@@ -342,6 +345,8 @@ def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any
         if c["workers"] != 1:
             raise click.UsageError("--workers: one real arm runs one episode at a time; leave --workers at 1")
     period, total, per_episode = _frames(c["duration"], c["frames"], c["episode_s"], rate)
+    if episodes is not None:
+        total = episodes * per_episode
     _check_workers(c["workers"])
     robot = _description(c["description"], getattr(hardware, "model", None))
     config = config_type(ik_class=c["ik_class"], frames=total, seed=c["seed"], control_period=period,
@@ -361,8 +366,9 @@ def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any
         if not c["dry_run"]:
             raise
         click.echo(f"{name}: the arm does not answer, so the dry run starts at the model's home ({exc})")
-    _rehearse(name, config, collect, out_dir, dry_run=c["dry_run"], start=start, simulator=simulator)
-    if c["dry_run"]:
+    if rehearse != "done":
+        _rehearse(name, config, collect, out_dir, dry_run=c["dry_run"], start=start, simulator=simulator)
+    if c["dry_run"] or rehearse == "only":
         return
     from ftcollect.collect import interrupt
 
@@ -575,17 +581,18 @@ def _experiment_options(tool: str):
 
 
 def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, sensor_run: bool,
-                    **options: Any) -> None:
-    """Each run of an experiment (every estimator observed on every frame; the loop closed
-    on the sensor, then on each estimator in turn) through the recipes' runner (_run_recipe:
-    the simulator, or a real arm after its rehearsal), then its tables and outcome."""
+                    episodes: int | None = None, **options: Any) -> None:
+    """Each run of an experiment (every estimator over every frame; the loop closed on the
+    sensor, then on each estimator in turn) through the recipes' runner (_run_recipe: the
+    simulator, or a real arm after one rehearsal of the experiment's motions), then its
+    tables and outcome."""
     from pathlib import Path
 
     from ftcollect.experiments.estimators import SENSOR, artefact, labels_of
     from ftcollect.experiments.report import report
 
     out = Path(common["out_dir"])
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(p.name != "dry-run" for p in out.iterdir()):
         raise click.UsageError(f"--out {out} is not empty: an experiment writes into an empty directory")
     specs = [s for s in common.pop("estimators")]
     options["tare_estimate"] = common.pop("tare_estimate")
@@ -595,12 +602,23 @@ def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str,
     arts = tuple(artefact(s) for s in specs)
     labels = tuple(labels_of(specs))
     controllers = ["none"] if name == "free-motion" else ([SENSOR] if sensor_run else []) + list(labels)
+    if common["robot"] != "sim":
+        # a real arm: the experiment's motions rehearsed on the simulator once, before the arm
+        # first moves, the loop closed on the simulated sensor (every run has the same seed, so
+        # the same motions; an estimator made on the real arm would read the simulated drives'
+        # currents wrongly, and says nothing of how it will do on the arm)
+        first = "none" if name == "free-motion" else SENSOR
+        _run_recipe(name, config_type, collect, {**common, "out_dir": str(out)}, rehearse="only", episodes=episodes,
+                    estimators=(), labels=(), controller=first, **options)
+        if common["dry_run"]:
+            return
     for controller in controllers:
-        where = out / ("logs" if name == "free-motion" else Path("runs") / controller)
         if name != "free-motion":
             click.echo(f"{name}: the force loop closed on {'the F/T sensor' if controller == SENSOR else controller}")
+        where = out / ("logs" if name == "free-motion" else Path("runs") / controller)
         _run_recipe(name, config_type, collect, {**common, "out_dir": str(where)},
-                    estimators=arts, labels=labels, controller=controller, **options)
+                    rehearse="done", episodes=episodes, estimators=arts, labels=labels, controller=controller,
+                    **options)
     r = report(out, name)
     click.echo("")
     click.echo(r.table)
@@ -672,9 +690,7 @@ def experiment_insert(trials: int, misalignment: str, max_offset: float, max_til
 
     if common["duration"] is not None or common["frames"] is not None:
         raise click.UsageError("insert runs --trials trials of --episode each: leave out --duration and --frames")
-    period = 1.0 / (common["control_rate"] or 100.0)
-    common["frames"] = trials * max(1, int(round(_parse_duration(common["episode_s"], "--episode") / period)))
-    _run_experiment("insert", InsertConfig, collect_insert, common, sensor_run=not no_sensor_run,
+    _run_experiment("insert", InsertConfig, collect_insert, common, sensor_run=not no_sensor_run, episodes=trials,
                     misalignment=misalignment, max_offset=max_offset / 1000, max_tilt_deg=max_tilt)
 
 

@@ -8,10 +8,13 @@ what the model was trained on before the first estimate.
 
 An online estimator must see every period, not only those a force controller asks about:
 its derivative filter, an LSTM's state and the momentum observer's integral all run on the
-stream of states. `observe(state)` steps it on one state and keeps the estimate; a tick
-loop calls it on every recorded state (TickLoop.observers), and `wrench(state, ...)` then
-returns the estimate of that state without stepping again (the states are matched by their
-stamp). Asked about a state it has not observed, it steps on it.
+stream of states. `observe(state)` steps it on one state, in order (a state no newer than
+the last one stepped on is not stepped on again), and keeps the estimate. Observed by a
+tick loop (TickLoop.observers: every recorded state, a real driver's held cycles included),
+the source is stepped there only, and `wrench(...)` returns the latest estimate: the state
+the loop just recorded, or, for the first command after a real driver held the arm (whose
+held cycles reach the loop after that command's step), the last before the hold. Not
+observed, `wrench(state, ...)` steps on the state it is given.
 """
 
 from __future__ import annotations
@@ -43,19 +46,20 @@ class EstimatorWrenchSource:
             estimator.check_robot(robot)
         self.estimator = estimator
         self.latest = np.zeros(6)          # the estimate of the last state stepped on
-        self._stamp: float | None = None
+        self._stamp = -np.inf
         self.steps = 0
+        self.observed = False              # a tick loop steps it (observe); wrench() only reads
 
     def observe(self, state: RobotState) -> np.ndarray:
-        """Step the estimator on `state` (once per stamp) and return its estimate."""
-        if state.stamp != self._stamp:
+        """Step the estimator on `state` if it is newer than the last stepped on; the estimate."""
+        if state.stamp > self._stamp:
             self.latest = np.asarray(self.estimator.step(state.position, state.current), dtype=float)
             self._stamp = state.stamp
             self.steps += 1
         return self.latest
 
     def wrench(self, state: RobotState, rotation: np.ndarray) -> np.ndarray:
-        return self.observe(state)
+        return self.latest if self.observed else self.observe(state)
 
 
 class ZeroEstimator:

@@ -39,8 +39,10 @@ class Estimators:
 
 
 def observe(ep: Episode, config: Estimators) -> Trace:
-    """Every estimator of `config` stepped on each recorded frame of the episode, and the frames kept."""
-    trace = Trace(ep.robot, sources(config.estimators, config.labels, ep.robot), ep.reference)
+    """The episode's frames kept, the estimator closing the loop stepped on each as it comes
+    (the others over them after the episode: Trace.finish)."""
+    online = (config.controller,) if config.controller in config.labels else ()
+    trace = Trace(ep.robot, sources(config.estimators, config.labels, ep.robot), ep.reference, online)
     ep.loop.observers.append(trace)
     return trace
 
@@ -53,11 +55,30 @@ def loop_source(config: Estimators, trace: Trace, ft: FTWrenchSource) -> WrenchS
     source = trace.sources[config.controller]
     if not config.tare_estimate:
         return source
-    k = list(trace.sources).index(config.controller)
-    still = [e[k] for (_, phase, *_), e in zip(trace.rows, trace.estimates) if phase == "still"]
-    offset = np.mean(still, axis=0) if still else np.zeros(6)
+    estimates = trace.online_estimates(config.controller)
+    still = np.array([phase == "still" for _, phase, *_ in trace.rows], dtype=bool)
+    offset = estimates[still].mean(axis=0) if still.any() else np.zeros(6)
     trace.offsets[config.controller] = offset
     return _Less(source, offset)
+
+
+def retare(ep: Episode, trace: Trace, config: Estimators, source: WrenchSource, q: np.ndarray,
+           seconds: float = 0.5) -> None:
+    """With tare_estimate, the tare again where the task begins: hold q still for `seconds`
+    (recorded, phase "retare") and take the loop's estimate's mean over the hold as its
+    offset from then on. The external wrench is zero there too, and the arm is where the
+    contact will be made, not where the episode's tare hold was (an estimator's error
+    depends on the pose)."""
+    if not isinstance(source, _Less):
+        return
+    phase, trace.phase = trace.phase, "retare"
+    first = len(trace.rows)
+    ep.loop.run((q, None) for _ in range(max(1, int(round(seconds / ep.period)))))
+    trace.phase = phase
+    held = trace.online_estimates(config.controller)[first:]
+    if len(held):
+        source.offset = held.mean(axis=0)
+        trace.offsets[config.controller] = source.offset
 
 
 class _Less:
@@ -76,13 +97,13 @@ def finish(ep: Episode, trace: Trace, ft: FTWrenchSource | None, outcome: dict[s
     episode's tare (the untared sensor when it stopped before the tare), and its outcome:
     `outcome`, what the episode says of itself and what `score` measures on the trace;
     None when it left no log."""
-    if not ep.written or not trace.rows:
+    if not ep.written:
         return None
     data = trace.finish(ep.model, ft if ft is not None else FTWrenchSource(ep.model.tool))
     data.write(trace_path(ep.path))
     if score is not None:
         outcome.update(score(data))                  # the caller's dict, for its result's counts
-    record = {"controller": getattr(ep.config, "controller", SENSOR), "episode": ep.spec.index,
+    record = {"experiment": ep.recipe, "controller": getattr(ep.config, "controller", SENSOR), "episode": ep.spec.index,
               "frames": ep.frames, "stop": ep.stop, "tared": ft is not None,
               "estimate_offset": trace.offsets.get(getattr(ep.config, "controller", SENSOR)), **outcome}
     outcome_path(ep.path).write_text(json.dumps(record, indent=1, default=_plain) + "\n")

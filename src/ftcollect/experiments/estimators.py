@@ -19,6 +19,7 @@ from ftcollect.robot import Robot
 
 SENSOR = "ft"
 ZERO = "zero"
+RESERVED = (SENSOR, ZERO, "none")          # labels that are not a run's: the sensor, zero, free motion
 # what an exported run holds, in the order it is preferred (ftcollect export)
 ARTEFACTS = ("estimator.onnx", "estimator.pt", "observer.json")
 
@@ -47,7 +48,9 @@ def labels_of(specs: list[str]) -> list[str]:
     for spec in specs:
         p = Path(spec)
         base = spec if spec in (SENSOR, ZERO) else (p.parent.name if p.suffix in (".onnx", ".pt", ".json") else p.name)
-        base = "".join(ch if ch.isalnum() or ch in "-." else "-" for ch in base) or "estimator"
+        base = "".join(ch if ch.isalnum() or ch in "-.+" else "-" for ch in base) or "estimator"
+        if spec not in (SENSOR, ZERO) and base in RESERVED:
+            base += "-run"                    # a run directory named like the sensor's or zero's
         label, k = base, 2
         while label in out:
             label, k = f"{base}-{k}", k + 1

@@ -76,7 +76,7 @@ def _score(ep: Episode, cfg: GuideConfig, c: IKClass, data: TraceData) -> dict[s
         return {**score, "passed": False}
     assert data.rotations is not None
     tip = np.array([ep.ik.forward(q)[1] for q in data.q])
-    v = np.gradient(tip, ep.period, axis=0)[guiding]
+    v = np.gradient(tip, data.t, axis=0)[guiding]         # the robot's clock: a missed cycle is two periods
     force = np.einsum("nij,nj->ni", data.rotations, data.measured[:, :3])[guiding]   # the hand's, base frame
     ideal = force / np.asarray(cfg.gains.damping[:3])
     speed = np.linalg.norm(ideal, axis=1, keepdims=True)

@@ -17,7 +17,7 @@ without the measured force passing the trial's ceiling.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,9 +29,10 @@ from ftcollect.collect.phases.moves import approach, hold_still
 from ftcollect.collect.pids import PRE_HEIGHT, PidsConfig, class_with_holes, start_pose
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import ForceController
+from ftcollect.control.safety import SafetyLimits
 from ftcollect.errors import RecipeError
 from ftcollect.experiments.estimators import check_period
-from ftcollect.experiments.common import Estimators, finish, loop_source, observe
+from ftcollect.experiments.common import Estimators, finish, loop_source, observe, retare
 from ftcollect.experiments.trace import TraceData
 from ftcollect.robot import Backend
 
@@ -45,6 +46,11 @@ class InsertConfig(PidsConfig, Estimators):
     def __post_init__(self) -> None:
         if self.misalignment not in ("max", "up-to"):
             raise RecipeError(f"misalignment {self.misalignment!r}: 'max' or 'up-to'")
+
+    def safety_limits(self) -> SafetyLimits:
+        """The monitor stops at the trial's force ceiling as the sensor measures it: the
+        recipe judges its ceiling on the controller's wrench, which is the estimate here."""
+        return SafetyLimits(**{**asdict(self.safety), "max_force": min(self.safety.max_force, self.force_ceiling)})
 
 
 def run_episode(config: InsertConfig, spec: EpisodeSpec, out_dir: Path, backend: Backend) -> EpisodeResult:
@@ -60,10 +66,13 @@ def run_episode(config: InsertConfig, spec: EpisodeSpec, out_dir: Path, backend:
         approach(ep, q_start, "above the hole")
         ep.start()
         ft = hold_still(ep, q_start)
-        fc = ForceController(ep.model, loop_source(config, trace, ft), config.descend, ep.period,
+        source = loop_source(config, trace, ft)
+        fc = ForceController(ep.model, source, config.descend, ep.period,
                              selection=CONTROLLED, compliance_centre=config.compliance_centre)
         trace.phase = "lower"
         lower(ep, fc, rot, p_start, PRE_HEIGHT, config.retract_speed)
+        if not ep.done and fc.q_cmd is not None:
+            retare(ep, trace, config, source, fc.q_cmd)          # 3 mm above the rim
         if not ep.done:
             ep.event("trial_start", **drawn)
             trial = Trial(rim=float(hole.pos[2]), into_bore=float(hole.pos[2]) - hole.chamfer - 0.0005,

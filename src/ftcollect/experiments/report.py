@@ -51,13 +51,15 @@ class Run:
             est.append(t.estimates[label][keep])
             meas.append(t.measured[keep])
         e, m = np.concatenate(est), np.concatenate(meas)
+        if not len(e):
+            return np.full(6, np.nan), 0
         return np.sqrt(np.mean((e - m) ** 2, axis=0)), len(e)
 
     def sensor_error(self) -> tuple[np.ndarray, int] | None:
         """The measurement's RMSE against the simulator's truth, where there is one."""
         meas = np.concatenate([t.measured[t.phase != "still"] for t in self.traces])
         truth = np.concatenate([t.truth[t.phase != "still"] for t in self.traces])
-        if not np.isfinite(truth).all():
+        if not len(truth) or not np.isfinite(truth).all():
             return None
         return np.sqrt(np.mean((meas - truth) ** 2, axis=0)), len(meas)
 
@@ -66,22 +68,35 @@ class Run:
         return bool(self.outcomes) and all(o.get("passed") for o in self.outcomes)
 
 
-def load_runs(directory: Path) -> list[Run]:
-    """Every run under `directory`: the episodes' outcome files grouped by controller."""
+def load_runs(directory: Path, experiment: str | None = None) -> list[Run]:
+    """Every run under `directory` (a --dry-run's rehearsal left out): the episodes' outcome
+    files grouped by controller, checked to be one experiment's, every run with the same
+    estimators."""
     runs: dict[str, Run] = {}
     for path in sorted(directory.rglob("*.outcome.json")):
+        if "dry-run" in path.relative_to(directory).parts:
+            continue
         try:
             outcome = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+            controller = outcome["controller"]
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
             raise ExperimentError(f"{path} cannot be read ({exc}): run the experiment again into an empty --out") \
                 from exc
+        made = outcome.get("experiment", experiment)
+        if experiment is not None and made != experiment:
+            raise ExperimentError(f"{path} is from a {made} experiment, not {experiment}: give --experiment {made}, "
+                                  "or the directory of a single experiment")
         log = path.with_name(path.name.removesuffix(".outcome.json") + ".mcap")
-        run = runs.setdefault(outcome["controller"], Run(outcome["controller"]))
+        run = runs.setdefault(controller, Run(controller))
         run.traces.append(read_trace(trace_path(log)))
         run.outcomes.append(outcome)
     if not runs:
         raise ExperimentError(f"{directory} holds no experiment's episodes (*.outcome.json): run an experiment "
                               "with --out there first")
+    labels = {tuple(t.estimates) for r in runs.values() for t in r.traces}
+    if len(labels) > 1:
+        raise ExperimentError(f"{directory} holds runs of different estimators ({' / '.join(map(', '.join, labels))}): "
+                              "an experiment's directory holds one experiment's runs; run it again into an empty --out")
     return list(runs.values())
 
 
@@ -189,7 +204,7 @@ def _trial_end(o: dict[str, Any]) -> str:
     return "safety stop (F/T)" if stop.startswith("F/T magnitude") else (stop.split(":")[0] or "-")
 
 
-def figure(run: Run, path: Path, period: float = 0.01) -> None:
+def figure(run: Run, path: Path) -> None:
     """Estimate vs measured over the run's first episode, one panel per axis."""
     import matplotlib
     matplotlib.use("Agg")
@@ -229,7 +244,7 @@ class ExperimentReport:
 def report(directory: str | Path, experiment: str) -> ExperimentReport:
     """Write the experiment's tables, outcome and figures into `directory` (see the module)."""
     directory = Path(directory)
-    runs = load_runs(directory)
+    runs = load_runs(directory, experiment)
     order = {SENSOR: 0}
     runs.sort(key=lambda r: order.get(r.controller, 1))
     table, rows, every = tables(experiment, runs)
@@ -246,6 +261,6 @@ def report(directory: str | Path, experiment: str) -> ExperimentReport:
                                             for r in runs}}, indent=1) + "\n")
     (directory / "figures").mkdir(exist_ok=True)
     for r in runs:
-        if r.traces[0].estimates or np.isfinite(r.traces[0].truth).all():
+        if len(r.traces[0].t) and (r.traces[0].estimates or np.isfinite(r.traces[0].truth).all()):
             figure(r, directory / "figures" / f"{r.controller}.png")
     return ExperimentReport(experiment, directory, runs, table, outcome)

@@ -12,7 +12,9 @@ reference run). The sensor stays mounted and is the measurement: the outcome is 
 force the tool applied as the sensor measured it, its RMS error from the reference over the
 hold and the spiral, and whether the task was done (contact made, the spiral completed, the
 error within `tolerance` of the reference). An estimator that does not sense the contact
-never finds the plate: the press pushes on until the safety monitor's force ceiling stops it.
+never finds the plate: the press pushes its commanded tip down to `max_press_depth` (5 mm) into
+the plate (the arm's compliance and the force ceiling of the safety monitor stop it there or
+before), then backs up.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ import pinocchio as pin
 from ftcollect.collect.config import RecipeConfig
 from ftcollect.collect.csds import NORMAL, PRESS, Plane
 from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec
-from ftcollect.collect.phases.force import ContactCycle, lift_off, press
+from ftcollect.collect.phases.force import ContactCycle, lift_off
 from ftcollect.collect.phases.moves import approach, hold_still
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import AdmittanceGains, ForceController
@@ -55,6 +57,7 @@ class SpiralConfig(RecipeConfig, Estimators):
     approach_height: float = 0.015     # m above the plate where the press starts
     approach_speed: float = 0.005      # m/s
     contact_threshold: float = 1.0     # N of (estimated) normal force that means contact
+    max_press_depth: float = 0.005     # m below the plate's surface the commanded tip may press
     approach_timeout_s: float = 8.0
     plate_margin: float = 0.03         # m kept from the plate's edges
     gains: AdmittanceGains = AdmittanceGains()
@@ -142,8 +145,7 @@ def run_episode(config: SpiralConfig, spec: EpisodeSpec, out_dir: Path, backend:
         ep.reference[:] = [0.0, 0.0, cfg.force, 0.0, 0.0, 0.0]
         trace.phase = "press"
         ep.event("press")
-        press(ep, fc, cycle, -plane.normal * (cfg.approach_speed * ep.period), NORMAL, cfg.contact_threshold,
-              int(round(cfg.approach_timeout_s / ep.period)))
+        _press(ep, fc, cycle, plane, cfg)
         outcome["touched"] = cycle.touched
         if cycle.touched and not ep.done:
             ep.event("contact")
@@ -163,9 +165,36 @@ def run_episode(config: SpiralConfig, spec: EpisodeSpec, out_dir: Path, backend:
                 lift_off(ep, fc, cycle, plane.normal * (cfg.approach_speed * ep.period),
                          int(round(cfg.approach_height / cfg.approach_speed / ep.period)))
         elif not ep.done:
-            ep.event("no_contact")
+            ep.event("no_contact")                   # back up, position controlled
+            trace.phase = "lift"
+            lift_off(ep, fc, cycle, plane.normal * (cfg.approach_speed * ep.period),
+                     int(round((cfg.approach_height + cfg.max_press_depth) / cfg.approach_speed / ep.period)))
     finish(ep, trace, ft, outcome, lambda data: _score(ep, cfg, plane, data, outcome))
     return ep.result(touched=int(outcome["touched"]), completed=int(outcome["completed"]))
+
+
+def _press(ep: Episode, fc: ForceController, cycle: ContactCycle, plane: Plane, cfg: SpiralConfig) -> None:
+    """The recipes' press (the nominal pose down along the normal until the controller's
+    wrench says contact), its commanded tip kept within max_press_depth below the plate's
+    surface: a controller that does not sense the contact is not pushed further into it."""
+    step = -plane.normal * (cfg.approach_speed * ep.period)
+    floor = float(plane.origin @ plane.rotation[:, 2]) + cfg.max_press_depth     # depth along z into the plate
+
+    def pressing() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        for _ in range(int(round(cfg.approach_timeout_s / ep.period))):
+            s = ep.robot.read_state()
+            cycle.p = cycle.p + step
+            command = fc.command(s, (cycle.rotation, cycle.p), ep.reference)
+            touched = fc.wrench[NORMAL] > cfg.contact_threshold
+            assert fc.pose_cmd is not None
+            yield command
+            if touched:
+                cycle.touched = True
+                return
+            if float(fc.pose_cmd[1] @ plane.rotation[:, 2]) > floor:
+                ep.event("press_limit", depth_mm=cfg.max_press_depth * 1e3)
+                return
+    ep.loop.run(pressing())
 
 
 def _pressed(ep: Episode, fc: ForceController, cycle: ContactCycle, nominal: list[np.ndarray]
