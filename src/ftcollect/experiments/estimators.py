@@ -19,6 +19,7 @@ from ftcollect.robot import Robot
 
 SENSOR = "ft"
 ZERO = "zero"
+RESERVED = (SENSOR, ZERO, "none")          # labels that are not a run's: the sensor, zero, free motion
 # what an exported run holds, in the order it is preferred (ftcollect export)
 ARTEFACTS = ("estimator.onnx", "estimator.pt", "observer.json")
 
@@ -47,7 +48,9 @@ def labels_of(specs: list[str]) -> list[str]:
     for spec in specs:
         p = Path(spec)
         base = spec if spec in (SENSOR, ZERO) else (p.parent.name if p.suffix in (".onnx", ".pt", ".json") else p.name)
-        base = "".join(ch if ch.isalnum() or ch in "-." else "-" for ch in base) or "estimator"
+        base = "".join(ch if ch.isalnum() or ch in "-.+" else "-" for ch in base) or "estimator"
+        if spec not in (SENSOR, ZERO) and base in RESERVED:
+            base += "-run"                    # a run directory named like the sensor's or zero's
         label, k = base, 2
         while label in out:
             label, k = f"{base}-{k}", k + 1
@@ -58,6 +61,20 @@ def labels_of(specs: list[str]) -> list[str]:
 def load(artefact_path: str) -> OnlineEstimator:
     """The online estimator of an artefact (artefact()), one thread."""
     return ZeroEstimator() if artefact_path == ZERO else Estimator(artefact_path, threads=1)
+
+
+def check_period(artefacts: tuple[str, ...], labels: tuple[str, ...], period: float) -> None:
+    """ExperimentError unless every estimator was trained at the robot's control period: it
+    derives q̇ and q̈ at the frame period it learned them at, and at another its inputs are
+    not what it learned. Before anything runs."""
+    for label, a in zip(labels, artefacts):
+        trained = getattr(load(a), "period", None)
+        if trained is not None and abs(trained - period) > 1e-9:
+            raise ExperimentError(
+                f"--estimator {label} was trained on frames {trained * 1e3:g} ms apart ({1 / trained:g} Hz), but the "
+                f"robot runs a {period * 1e3:g} ms period ({1 / period:g} Hz): its derivatives, and so its estimates, "
+                "would be off. Use a model trained on a release at the robot's own rate (its logs converted), or "
+                f"--control-rate {1 / trained:g} where the robot allows it")
 
 
 def sources(artefacts: tuple[str, ...], labels: tuple[str, ...], robot: Robot) -> dict[str, EstimatorWrenchSource]:
