@@ -140,6 +140,7 @@ class Study:
         # each stage's time, kept in --out so that a resumed study reports the stages it skipped
         self.times_file = self.out / "times.json"
         self.times: dict[str, float] = json.loads(self.times_file.read_text()) if self.times_file.exists() else {}
+        self.ran: set[str] = set()          # the stages this command ran (the others resumed)
         self.facts: dict[str, Any] = {}
         self.backend = functools.partial(sim_backend, realism=args.realism)
 
@@ -148,6 +149,7 @@ class Study:
         print(f"[{time.strftime('%H:%M:%S')}] {name} ...", flush=True)
         result = run()
         self.times[name] = time.perf_counter() - t0
+        self.ran.add(name)
         self.times_file.write_text(json.dumps(self.times, indent=1))
         print(f"[{time.strftime('%H:%M:%S')}] {name}: {time.perf_counter() - t0:.0f} s", flush=True)
         return result
@@ -433,8 +435,8 @@ def write_paper(study: Study) -> str:
     lines += ["", "## What differs from the paper, and why", "", *DIFFERENCES.format(
         scale=s, epochs=a.epochs, seq_epochs=a.seq_epochs, windows=int(a.windows * s), realism=a.realism,
         gmo_ratio=", ".join(f"{r:.2f}x" for r in ratio) + " (Fx, Fy, Fz)").split("\n")]
-    lines += ["", "## Time", "", f"{total / 60:.1f} min in all on this machine ({_machine()}):", "",
-              "| stage | s |", "|---|---:|"]
+    lines += ["", "## Time", "", f"{total / 60:.1f} min in all on this machine ({_machine()}), each stage timed by "
+              "the command that ran it:", "", "| stage | s |", "|---|---:|"]
     lines += [f"| {k} | {v:.0f} |" for k, v in study.times.items()]
     return "\n".join(lines) + "\n"
 
@@ -476,9 +478,13 @@ def main() -> None:
     if not args.no_record:
         RESULTS.mkdir(exist_ok=True)
         (RESULTS / ("paper.md" if args.scale == 1 else f"paper-scale-{args.scale:g}.md")).write_text(text)
-        record.print(f"scale {args.scale:g}: {wall / 60:.1f} min in all (this run's stages: "
-                   f"{sum(study.times.values()) / 60:.1f} min); tables in benchmarks/results/"
-                   + ("paper.md" if args.scale == 1 else f"paper-scale-{args.scale:g}.md"))
+        ran = [k for k in study.times if k in study.ran]
+        record.print(f"scale {args.scale:g}: the study's stages {sum(study.times.values()) / 60:.1f} min; this command "
+                     f"{wall / 60:.1f} min" + ("" if len(ran) == len(study.times) else
+                                             f", having run {len(ran)} of the {len(study.times)} stages (the others "
+                                             "were in --out from an earlier run at this scale, with their times)")
+                     + "; tables in benchmarks/results/"
+                     + ("paper.md" if args.scale == 1 else f"paper-scale-{args.scale:g}.md"))
         record.save()
 
 
