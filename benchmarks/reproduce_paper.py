@@ -462,7 +462,7 @@ def main() -> None:
     ap.add_argument("--windows", type=float, default=10000, help="windows per sequence-model epoch at scale 1")
     ap.add_argument("--no-record", action="store_true", help="do not write benchmarks/results/paper.md")
     args = ap.parse_args()
-    record = Report("reproduce_paper")
+    record = Report("reproduce_paper" if args.scale == 1 else f"reproduce_paper --scale {args.scale:g}")
     torch.set_num_threads(2)
     study = Study(args)
     t0 = time.perf_counter()
