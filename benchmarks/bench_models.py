@@ -35,8 +35,9 @@ from results import Report
 MODELS = [("mlp", 256), ("mlp", 512), ("mlp", 1024), ("lstm", 128), ("lstm", 256), ("cnn", 512), ("linear", 2)]
 
 
-def latency_ms(path: Path, calls: int = 2000) -> float:
-    est = Estimator(path, threads=2)
+def latency_ms(path: Path, calls: int = 2000, threads: int = 2) -> float:
+    """Median batch-1 Estimator.predict time (ms) of an exported artefact on random inputs."""
+    est = Estimator(path, threads=threads)
     x = np.random.default_rng(0).normal(size=(calls, len(est.inputs))).astype(np.float32)
     times = []
     for row in x:

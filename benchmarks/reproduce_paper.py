@@ -55,7 +55,6 @@ from ftcollect.collect.pids import PidsConfig, collect_pids
 from ftcollect.datasets.release import ConvertOptions, convert
 from ftcollect.dynamics.identify import IdentifyConfig, identify
 from ftcollect.dynamics.run import export_dynamics, load_any_run
-from ftcollect.estimators import Estimator
 from ftcollect.experiments.estimators import SENSOR
 from ftcollect.experiments.free_motion import FreeMotionConfig, collect_free_motion
 from ftcollect.experiments.guide import GuideConfig, collect_guide
@@ -70,6 +69,7 @@ from ftcollect.train.export import export
 from ftcollect.train.models import ModelConfig
 from ftcollect.train.trainer import TrainConfig, finetune, train
 
+from bench_models import latency_ms
 from results import Report
 
 RESULTS = Path(__file__).with_name("results")
@@ -248,7 +248,7 @@ class Study:
             artefact = path / "estimator.onnx"
             if not artefact.exists():
                 export(load_run(path), "onnx")
-            self.facts["latency_ms"][label_of(kind, hidden)] = latency_ms(artefact)
+            self.facts["latency_ms"][label_of(kind, hidden)] = latency_ms(artefact, threads=1)
 
     # -- 4. the GMO and the fine-tuned models ---------------------------------------------------
     def models(self, release: Path) -> dict[str, Path]:
@@ -335,17 +335,6 @@ def _read_table(path: Path) -> dict[tuple[str, str], list[float]]:
         cells = line.split(",")
         out[(cells[0], cells[1])] = [float(v) for v in cells[2:8]]
     return out
-
-
-def latency_ms(path: Path, calls: int = 2000) -> float:
-    est = Estimator(path, threads=1)
-    x = np.random.default_rng(0).normal(size=(calls, len(est.inputs))).astype(np.float32)
-    times = []
-    for row in x:
-        t0 = time.perf_counter()
-        est.predict(row)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times[200:])) * 1e3
 
 
 def _cells(values) -> str:
