@@ -19,11 +19,15 @@ resumes where it stopped):
    fsds_ik1+2+3, and the linear model, each scored on the test release; batch-1 inference
    time of each exported network;
 4. the GMO identified on fsds_ik1; the base MLP 1024 (fsds_ik1) fine-tuned on csds, on
-   csds+pids and on hgds (a fifth of its own training frames mixed in);
+   csds+pids and on hgds (a fifth of its own training frames mixed in), and, ours, on
+   csds+pids with the wrench augmentation (--augment-wrench 1); the wrench gain of each
+   estimator (train/gain.py) on PIDS's validation and the test frames;
 5. the experiments: free-motion (Table II: base MLP, GMO, linear), spiral (Table III: CSDS
-   fine-tuned, base, GMO), guide (Table IV: HGDS fine-tuned, base, GMO), insert (Table V:
-   CSDS+PIDS fine-tuned, CSDS fine-tuned, base, GMO), each with the reference run closed on
-   the F/T sensor;
+   fine-tuned, base, GMO, the augmented one), guide (Table IV: HGDS fine-tuned, base, GMO),
+   insert (Table V: CSDS+PIDS fine-tuned, CSDS fine-tuned, base, GMO, the augmented one),
+   each with the reference run closed on the F/T sensor; spiral and insert again with the
+   estimate tared; the insertion closed on the sensor plus white noise of five sizes (its
+   tolerance to estimation error);
 6. paper.md (beside `--out`'s own copy, into benchmarks/results/ unless --no-record).
 
 Training budget: the networks train for at most `--epochs` (MLP) and `--seq-epochs` (LSTM,
@@ -65,6 +69,7 @@ from ftcollect.sim.backend import sim_backend
 from ftcollect.train.checkpoint import load_run
 from ftcollect.train.data import load
 from ftcollect.train.evaluate import predict, predict_carried, rmse
+from ftcollect.train.gain import GAIN_FRAMES, episodes_upto, release_robot, wrench_gain
 from ftcollect.train.export import export
 from ftcollect.train.models import ModelConfig
 from ftcollect.train.trainer import TrainConfig, finetune, train
@@ -259,20 +264,44 @@ class Study:
             self.stage("identify GMO", lambda: identify(release, "fsds_ik1", IdentifyConfig(), gmo, overwrite=True))
         if not (gmo / "observer.json").exists():
             export_dynamics(load_any_run(gmo))
-        tuned = {"csds": "csds_ik1", "csds+pids": "csds_ik1,pids_ik1", "hgds": "hgds_ik1"}
+        # (configs, augment_wrench): the paper's three, and ours: CSDS+PIDS with a random wrench
+        # superposed on the currents through the kinematics (train/gain.py), as large as the data's
+        tuned = {"csds": ("csds_ik1", 0.0), "csds+pids": ("csds_ik1,pids_ik1", 0.0), "hgds": ("hgds_ik1", 0.0),
+                 "csds+pids+aug": ("csds_ik1,pids_ik1", 1.0)}
         out = {"base": base, "gmo": gmo, "linear": runs / "linear2_ik1"}
-        for name, configs in tuned.items():
+        for name, (configs, augment) in tuned.items():
             path = runs / f"mlp1024-{name.replace('+', '-')}"
             if not (path / "checkpoint.json").exists():
                 config = TrainConfig(ModelConfig.of("mlp", 1024), epochs=self.args.epochs, batch_size=1024,
-                                     patience=self.args.patience, seed=0, device="cpu")
+                                     patience=self.args.patience, seed=0, device="cpu", augment_wrench=augment)
                 self.stage(f"finetune {path.name}", lambda: finetune(load_run(base), release, configs, config, path,
                                                                      base_share=0.2, overwrite=True))
             out[name] = path
-        for key in ("base", "linear", "csds", "csds+pids", "hgds"):
+        for key in ("base", "linear", "csds", "csds+pids", "hgds", "csds+pids+aug"):
             if not (out[key] / "estimator.onnx").exists():
                 export(load_run(out[key]), "onnx")
         return out
+
+    # -- 4b. the wrench gain: does each estimator sense the wrench in the currents? -------------
+    def gains(self, models: dict[str, Path], release: Path, test: Path) -> None:
+        keys = ["base", "csds", "csds+pids", "csds+pids+aug", "hgds", "linear", "gmo"]
+        where = self.out / "gain.json"
+        if where.exists() and set(json.loads(where.read_text()).get("pids_ik1 validation", {})) == set(keys):
+            self.facts["gain"] = json.loads(where.read_text())
+            return
+
+        def measure() -> dict[str, dict[str, list]]:
+            robot = release_robot(release)
+            out: dict[str, dict[str, list]] = {}
+            for rel, config, split in ((release, "pids_ik1", "validation"), (test, "fsds_ik1", "test")):
+                table = out.setdefault(f"{config} {split}", {})
+                for key in keys:
+                    run = load_any_run(models[key])
+                    frames = episodes_upto(load(rel, (config,), split, tuple(run.inputs)), GAIN_FRAMES)
+                    table[key] = wrench_gain(run, frames, robot).tolist()
+            return out
+        self.facts["gain"] = self.stage("wrench gain", measure)
+        where.write_text(json.dumps(self.facts["gain"]))
 
     # -- 5. the experiments -------------------------------------------------------------------------
     def experiments(self, models: dict[str, Path]) -> None:
@@ -281,35 +310,43 @@ class Study:
             "free-motion": (FreeMotionConfig(ik_class=1, frames=max(3000, int(30000 * s)), episode_frames=6000,
                                              seed=1000), collect_free_motion, ["base", "gmo", "linear"]),
             "spiral": (SpiralConfig(ik_class=1, frames=max(1, round(3 * s)) * 6000, episode_frames=6000, seed=1000),
-                       collect_spiral, ["csds", "base", "gmo"]),
+                       collect_spiral, ["csds", "base", "gmo", "csds+pids+aug"]),
             "guide": (GuideConfig(ik_class=1, frames=max(1500, int(6000 * s)), episode_frames=6000, seed=1000),
                       collect_guide, ["hgds", "base", "gmo"]),
             "insert": (InsertConfig(ik_class=1, frames=max(3, round(10 * s)) * 6000, episode_frames=6000, seed=1000),
-                       collect_insert, ["csds+pids", "csds", "base", "gmo"]),
+                       collect_insert, ["csds+pids", "csds", "base", "gmo", "csds+pids+aug"]),
         }
-        names = {"base": "mlp1024-fsds", "gmo": "gmo", "linear": "linear", "csds": "mlp1024-csds",
-                 "csds+pids": "mlp1024-csds+pids", "hgds": "mlp1024-hgds"}
         # the force-controlled ones again with the loop's estimate tared on the hold
         for experiment in ("spiral", "insert"):
             config, run, keys = plan[experiment]
             plan[f"{experiment}-tared"] = (replace(config, tare_estimate=True), run, keys)
+        # the insertion's tolerance: the loop closed on the sensor plus white noise (N, Nm), what
+        # an unbiased estimator of that error would do
+        noise = [(0.0, 0.05), (0.0, 0.1), (0.0, 0.2), (1.5, 0.0), (1.5, 0.1)]
+        config, run, _ = plan["insert"]
+        plan["insert-tolerance"] = (config, run, [])
         for experiment, (config, run, keys) in plan.items():
             where = self.out / "experiments" / experiment
-            if (where / "outcome.json").exists():
-                continue
-            shutil.rmtree(where, ignore_errors=True)
             arts = tuple(str(_artefact(models[k])) for k in keys)
-            labels = tuple(names[k] for k in keys)
-            controllers = ["none"] if experiment == "free-motion" else [SENSOR, *labels]
+            labels = tuple(names_of(k) for k in keys)
+            runs = [(c, (0.0, 0.0)) for c in (["none"] if experiment == "free-motion" else [SENSOR, *labels])]
             if experiment.endswith("-tared"):
-                controllers = labels                # the sensor's run is the one above
-            for controller in controllers:
-                c = replace(config, estimators=arts, labels=labels, controller=controller)
-                dest = where / ("logs" if controller == "none" else Path("runs") / controller)
-                summary = self.stage(f"{experiment} ({controller})", lambda: run(c, dest, self.backend, workers=2))
+                runs = [(c, (0.0, 0.0)) for c in labels]     # the sensor's run is the one above
+            if experiment == "insert-tolerance":
+                runs = [(SENSOR, n) for n in noise]
+            expected = {replace(config, controller=c, sensor_noise=n).controller_label for c, n in runs}
+            if (where / "outcome.json").exists() and \
+                    set(json.loads((where / "outcome.json").read_text())["runs"]) == expected:
+                continue                            # done with these controllers: resumed
+            shutil.rmtree(where, ignore_errors=True)
+            for controller, sensor_noise in runs:
+                c = replace(config, estimators=arts, labels=labels, controller=controller, sensor_noise=sensor_noise)
+                label = c.controller_label
+                dest = where / ("logs" if controller == "none" else Path("runs") / label)
+                summary = self.stage(f"{experiment} ({label})", lambda: run(c, dest, self.backend, workers=2))
                 if summary.interrupted:
                     raise SystemExit(f"interrupted by {summary.interrupted}: run the same command again to resume")
-            report(where, experiment.removesuffix("-tared"))
+            report(where, experiment.removesuffix("-tared").removesuffix("-tolerance"))
         for experiment in plan:
             self.facts[experiment] = json.loads((self.out / "experiments" / experiment / "outcome.json").read_text())
             self.facts[f"{experiment} table"] = _read_table(self.out / "experiments" / experiment / "rmse_all.csv")
@@ -373,10 +410,11 @@ def write_paper(study: Study) -> str:
         lines.append(f"| {model} | {ms:.3f} | {PAPER_TIMES.get(model, '-')} |")
     for experiment, title, paper_rows, order in (
             ("free-motion", "Table II: free motion, online", PAPER_II, ["mlp1024-fsds", "gmo", "linear"]),
-            ("spiral", "Table III: in-contact spiral sliding", PAPER_III, ["mlp1024-csds", "mlp1024-fsds", "gmo"]),
+            ("spiral", "Table III: in-contact spiral sliding", PAPER_III, ["mlp1024-csds", "mlp1024-fsds", "gmo",
+                                                                             "mlp1024-csds+pids+aug"]),
             ("guide", "Table IV: hand guiding", PAPER_IV, ["mlp1024-hgds", "mlp1024-fsds", "gmo"]),
             ("insert", "Table V: pin insertion", PAPER_V, ["mlp1024-csds+pids", "mlp1024-csds", "mlp1024-fsds",
-                                                          "gmo"])):
+                                                          "gmo", "mlp1024-csds+pids+aug"])):
         table = f[f"{experiment} table"]
         lines += ["", f"## {title}", ""]
         if experiment == "free-motion":
@@ -419,6 +457,36 @@ def write_paper(study: Study) -> str:
                 ends = ", ".join(e.get("outcome") or ("safety stop" if e.get("stop") else "-") for e in eps)
                 lines.append(f"| {name} | {sum(bool(e.get('passed')) for e in eps)} of {len(eps)} | {depths} | "
                              f"{ends} |")
+    lines += ["", "## The insertion's tolerance to estimation error", "",
+              "The loop closed on the F/T sensor plus white Gaussian noise of the given std on every force and "
+              "torque axis, fresh each frame: what an unbiased estimator with that error would do in the "
+              "insertion as the recipe controls it (the same 10 trials as above). Beside it, the estimators' "
+              "RMSE on the sensor's insertion run (Table V's second part).", "",
+              "| noise: force (N) | torque (Nm) | reached 18 mm | depth per trial (mm) |", "|---:|---:|---:|---|"]
+    for run in f["insert-tolerance"]["runs"].values():
+        eps = run["episodes"]
+        fn, tn = eps[0]["sensor_noise"]
+        depths = ", ".join("-" if e.get("depth_mm") is None else f"{e['depth_mm']:.1f}" for e in eps)
+        lines.append(f"| {fn:g} | {tn:g} | {sum(bool(e.get('passed')) for e in eps)} of {len(eps)} | {depths} |")
+    on_sensor = {k[1]: v for k, v in f["insert table"].items() if k[0] == SENSOR}
+    lines += ["", "| estimator, on the sensor's run | Fx | Fy | Fz | Tx | Ty | Tz |", "|---|" + "---:|" * 6]
+    lines += [f"| {label} | {_cells(v)} |" for label, v in on_sensor.items()]
+    lines += ["", "## Do the estimators sense the wrench in the currents?", "",
+              "The wrench gain (`ftcollect evaluate --gain`, train/gain.py): a wrench superposed on one axis at a "
+              "time through the currents of every frame, as the kinematics carry it to the drives "
+              "(Δi = -Jᵀ w / k_t), and the estimate's change per unit of it (the median over the frames). 1: "
+              "the estimator senses that axis in the currents, as physics says; near 0: it does not see it "
+              "there and reads it off the motion, a shortcut its data allowed, which a force loop closed on it "
+              "breaks by moving the arm otherwise. `+aug` is ours, not the paper's: fine-tuned with a random "
+              "wrench of the data's own size superposed on each sample the same way (`--augment-wrench 1`).", ""]
+    for where, table in f["gain"].items():
+        lines += [f"On {where} frames:", "", "| estimator | Fx | Fy | Fz | Tx | Ty | Tz | worst cross |",
+                  "|---|" + "---:|" * 7]
+        for key, g in table.items():
+            g = np.asarray(g)
+            cross = np.abs(g - np.diag(np.diag(g))).max()
+            lines.append(f"| {names_of(key)} | {_cells(np.diag(g))} | {cross:.2f} |")
+        lines.append("")
     two = f["free-motion table"]
     ratio = np.asarray(two[("none", "gmo")][:3]) / np.asarray(two[("none", "mlp1024-fsds")][:3])
     lines += ["", "## What differs from the paper, and why", "", *DIFFERENCES.format(
@@ -428,6 +496,10 @@ def write_paper(study: Study) -> str:
               "the command that ran it:", "", "| stage | s |", "|---|---:|"]
     lines += [f"| {k} | {v:.0f} |" for k, v in study.times.items()]
     return "\n".join(lines) + "\n"
+
+
+def names_of(key: str) -> str:
+    return {"base": "mlp1024-fsds", "linear": "linear", "gmo": "gmo"}.get(key, f"mlp1024-{key}")
 
 
 def _mean(episodes: list[dict], key: str) -> str:
@@ -459,6 +531,7 @@ def main() -> None:
     release, test = study.convert()
     study.table_one(release, test)
     models = study.models(release)
+    study.gains(models, release, test)
     study.experiments(models)
     text = write_paper(study)
     (study.out / "paper.md").write_text(text)

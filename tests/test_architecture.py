@@ -17,7 +17,7 @@ SRC = Path(ftcollect.__file__).parent
 ROOT = SRC.parent.parent
 DOC = ROOT / "docs" / "architecture.md"
 # files a command writes, which code names but the repository does not hold
-OUTPUT_DOCUMENTS = {"rmse.md", "model-study.md", "RESULTS.md", "report.md", "table.md", "outcome.md", "paper.md"}
+OUTPUT_DOCUMENTS = {"rmse.md", "model-study.md", "RESULTS.md", "report.md", "table.md", "outcome.md", "paper.md", "gain.md"}
 
 pytestmark = pytest.mark.skipif(not DOC.exists(), reason="ftcollect is not installed from a source checkout")
 

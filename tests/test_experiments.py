@@ -237,3 +237,38 @@ def test_tare_estimate_takes_the_hold_mean_off_the_loop_estimate(runs, tmp_path)
     still = trace.phase == "still"
     assert still.sum() == 100                                   # the 1 s tare hold
     np.testing.assert_allclose(offset, trace.estimates["mlp256"][still].mean(axis=0), rtol=1e-4, atol=1e-4)
+
+
+def test_the_wrench_gain_is_the_identity_for_the_observer_and_says_what_a_network_senses(runs, tmp_path):
+    """A wrench superposed on the currents through the kinematics (Δi = -Jᵀ w / k_t): the
+    momentum observer, physics itself, gives it back on every axis; the network on what its
+    data taught it through the currents; zero input to the currents, zero gain."""
+    data = str(runs / "reg" / "t" / "1.0.0")
+    r = _ok(["evaluate", "--model", str(runs / "gmo"), "--model", str(runs / "mlp256"), "--data", data,
+             "--configs", "fsds_ik1", "--split", "test", "--gain", "--out", str(tmp_path / "ev")])
+    assert "wrote" in r.output and "gain.md" in r.output
+    text = (tmp_path / "ev" / "gain.md").read_text()
+    rows = [[float(v) for v in line.split("|")[2:9]] for line in text.splitlines()
+            if line.startswith("| ") and not line.startswith("| Model")]
+    gmo, mlp = rows                                 # in the order given
+    # the observer: its identified effort gains are k_t within a few per cent (measured 0.97-1.01, cross 0.06)
+    assert all(0.85 < g < 1.15 for g in gmo[:6]), gmo
+    assert gmo[6] < 0.3, gmo
+    # the network learned the forces through the currents, in part (measured 0.6-0.8 on the paper's data)
+    assert all(0.2 < g < 1.3 for g in mlp[:3]), mlp
+
+
+def test_sensor_noise_closes_the_loop_on_the_sensor_plus_white_noise(runs, tmp_path):
+    out = tmp_path / "noisy"
+    r = _experiment(runs, "spiral", out, "--sensor-noise", "4,0", estimators=("ft",))
+    assert r.exit_code == 0, r.output
+    (run,) = load_runs(out)
+    o = run.outcomes[0]
+    assert run.controller == "ft+noise-4N-0Nm" and o["sensor_noise"] == [4.0, 0.0]
+    # the clean sensor holds 20 N within 1.3 N RMS (measured); 4 N of noise in the loop shakes it
+    assert o["touched"] and o["normal_rms_error_n"] > 1.5, o
+    for bad in ("4", "a,b", "-1,0"):
+        r = _experiment(runs, "spiral", tmp_path / "x", "--sensor-noise", bad, estimators=("ft",))
+        assert r.exit_code == 2 and "N,NM" in r.output or "0 or more" in r.output, r.output
+    r = _experiment(runs, "free-motion", tmp_path / "y", "--sensor-noise", "1,0", estimators=("zero",))
+    assert r.exit_code == 2 and "force-controlled" in r.output

@@ -153,6 +153,53 @@ def test_finetuning_on_another_class_beats_the_base_model_there(mlp_run, release
     assert (scores[2].rmse[:3] < scores[1].rmse[:3]).all(), [s.rmse for s in scores]
 
 
+@pytest.mark.parametrize("window", [1, 5])
+def test_wrench_augmentation_moves_the_currents_as_the_kinematics_carry_the_wrench(release, window):
+    """Each sample's target moves by a random wrench w and its currents by -Jᵀ w / k_t at its
+    own posture (over a window: the same w at each frame's posture), nothing else moves."""
+    import pinocchio as pin
+    from ftcollect.robots import RobotModel, SceneConfig
+    from ftcollect.train.data import Normalization
+    from ftcollect.train.gain import Augmentation
+    from ftcollect.train.trainer import Tensors
+
+    inputs = INPUT_SETS["paper"]
+    frames = load(release, ("fsds_ik1",), "validation", inputs)
+    norm = Normalization.of(frames)
+    data = Tensors(frames, norm, window, torch.device("cpu"), Augmentation.of(release, inputs, 1.0))
+    ends = data.ends[:400]
+    x0, y0 = data.batch(ends)
+    x1, y1 = data.augmented(ends, torch.Generator().manual_seed(0))
+    w = (y1 - y0).double().numpy() * norm.y_std                  # the raw wrench superposed
+    assert np.allclose(np.std(w / norm.y_std, axis=0), 1.0, atol=0.15)   # as large as the data's own
+    ci = [inputs.index(f"i{j}") for j in range(1, 7)]
+    qi = [inputs.index(f"q{j}") for j in range(1, 7)]
+    other = [k for k in range(len(inputs)) if k not in ci]
+    dx = (x1 - x0).double().numpy() * norm.x_std
+    assert np.abs(dx[..., other]).max() == 0.0
+    model = RobotModel.load(SceneConfig(tool="sphere50"))
+    fid = model.pin.getFrameId("ft_frame")
+    kt = model.params.drive.torque_constant
+    idx = ends.numpy() if window == 1 else ends.numpy()[:, None] + np.arange(-(window - 1), 1)
+    for k in range(0, len(ends), 37):
+        for f in np.atleast_1d(idx[k]):
+            jac = pin.computeFrameJacobian(model.pin, model.pin.createData(), frames.x[f, qi].astype(float), fid,
+                                           pin.LOCAL)
+            di = dx[k, ci] if window == 1 else dx[k, list(np.atleast_1d(idx[k])).index(f), ci]
+            np.testing.assert_allclose(di, -jac.T @ w[k] / kt, rtol=1e-3, atol=2e-5)
+
+
+def test_training_with_wrench_augmentation_is_recorded_and_refused_for_the_linear_model(mlp_run, release, tmp_path):
+    r = CliRunner().invoke(main, ["finetune", "--from", str(mlp_run), "--data", str(release), "--configs", "fsds_ik2",
+                                  "--epochs", "2", "--batch-size", "256", "--device", "cpu", "--augment-wrench", "0.5",
+                                  "--out", str(tmp_path / "aug")])
+    assert r.exit_code == 0, r.output
+    assert load_run(tmp_path / "aug").meta["train"]["augment_wrench"] == 0.5
+    r = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1", "--model", "linear",
+                                  "--augment-wrench", "1", "--out", str(tmp_path / "lin")])
+    assert r.exit_code == 1 and "closed form" in r.output and "Traceback" not in r.output
+
+
 def test_the_linear_baseline_fits_in_closed_form_and_beats_the_mean(mlp_run, release, tmp_path):
     out = tmp_path / "linear"
     result = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik1",

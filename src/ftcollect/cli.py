@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any, cast
 
@@ -577,7 +578,23 @@ def _experiment_options(tool: str):
                      help="Close the loop on the estimate less its mean over the tare hold (where the external "
                           "wrench is zero), as the F/T sensor's bias is removed; the tables score the estimate "
                           "itself."),
+        click.option("--sensor-noise", default=None, metavar="N,NM", callback=_sensor_noise,
+                     help="The sensor's run with white noise of these std added per force (N) and torque (Nm) axis: "
+                          "what an unbiased estimator of that error would do in the loop, the task's tolerance "
+                          "(e.g. 1.5,0.2)."),
     )
+
+
+def _sensor_noise(ctx: click.Context, param: click.Parameter, value: str | None) -> tuple[float, float]:
+    if value is None:
+        return (0.0, 0.0)
+    try:
+        f, t = (float(v) for v in value.split(","))
+    except ValueError:
+        raise click.BadParameter(f"{value!r}: give the force and torque std as N,NM, e.g. 1.5,0.2") from None
+    if not (f >= 0 and t >= 0 and math.isfinite(f) and math.isfinite(t)):
+        raise click.BadParameter(f"{value!r}: the std must be finite and 0 or more")
+    return (f, t)
 
 
 def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, sensor_run: bool,
@@ -596,6 +613,10 @@ def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str,
         raise click.UsageError(f"--out {out} is not empty: an experiment writes into an empty directory")
     specs = [s for s in common.pop("estimators")]
     options["tare_estimate"] = common.pop("tare_estimate")
+    noise = common.pop("sensor_noise")
+    if any(noise) and name == "free-motion":
+        raise click.UsageError("--sensor-noise is for the force-controlled experiments (spiral, guide, insert): free "
+                               "motion closes no loop on the sensor")
     if SENSOR in specs:                         # ft is the sensor run, not an estimator
         specs.remove(SENSOR)
         sensor_run = True
@@ -618,7 +639,7 @@ def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str,
         where = out / ("logs" if name == "free-motion" else Path("runs") / controller)
         _run_recipe(name, config_type, collect, {**common, "out_dir": str(where)},
                     rehearse="done", episodes=episodes, estimators=arts, labels=labels, controller=controller,
-                    **options)
+                    sensor_noise=noise if controller == SENSOR else (0.0, 0.0), **options)
     r = report(out, name)
     click.echo("")
     click.echo(r.table)
@@ -1050,6 +1071,10 @@ _train_options = [
     click.option("--out", required=True, type=click.Path(), help="Run directory to write (new or empty)."),
     click.option("--overwrite", is_flag=True,
                  help="Replace the run already in --out (once the new one is complete)."),
+    click.option("--augment-wrench", type=click.FloatRange(min=0), default=0.0, show_default=True,
+                 help="Superpose on each training sample a random wrench, carried to the currents through the "
+                      "robot's kinematics (-Jᵀ w / k_t), of this std per axis in units of the data's own; 0: off. "
+                      "Keeps the network sensing every axis in the currents (evaluate --gain)."),
     _verify_option,
 ]
 
@@ -1075,8 +1100,8 @@ def _report(result) -> None:
 @click.option("--inputs", default="paper", show_default=True, help="Input set: paper, no-acceleration, current-only.")
 @click.option("--stride", type=click.IntRange(min=1), default=None,
               help="Draw 1/stride of the windows per epoch (default: 1 for the MLP, 10 for LSTM/CNN).")
-def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, overwrite, no_verify, kind,
-              hidden, degree, window, inputs, stride) -> None:
+def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, out, overwrite, augment_wrench,
+              no_verify, kind, hidden, degree, window, inputs, stride) -> None:
     """Train an estimator on a release's training split, early-stopped on validation (or,
     for a config without a validation split, on the end of each training episode)."""
     _torch()
@@ -1090,7 +1115,7 @@ def train_cmd(release, configs, epochs, batch_size, lr, seed, patience, device, 
     except ModelConfigError as exc:
         raise click.BadParameter(str(exc)) from exc
     stride = stride or (1 if kind in ("mlp", "linear") else 10)
-    config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device, stride)
+    config = TrainConfig(model, inputs, epochs, batch_size, lr, seed, patience, device, stride, augment_wrench)
     click.echo(f"training {model.label} on {release} [{configs}]", err=True)
     _report(train(release, configs, config, out, _epoch_printer(epochs), overwrite=overwrite,
                   verify=not no_verify, notify=_say))
@@ -1140,7 +1165,7 @@ def identify_cmd(release, configs, friction, gains, unconstrained, out, overwrit
 @click.option("--base-share", type=click.FloatRange(0, 1), default=0.0, show_default=True,
               help="Share of the base model's training frames mixed into fine-tuning.")
 def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience, device, out, overwrite,
-                 no_verify, base_share) -> None:
+                 augment_wrench, no_verify, base_share) -> None:
     """Fine-tune a base model on other configs (the paper's base + fine-tune strategy); the
     release must be made as the base model's data was."""
     _torch()
@@ -1149,13 +1174,13 @@ def finetune_cmd(base, release, configs, epochs, batch_size, lr, seed, patience,
 
     run = load_run(base)
     config = TrainConfig(run.config, run.meta["train"]["inputs"], epochs, batch_size, lr, seed, patience, device,
-                         run.meta["train"].get("stride", 1))
+                         run.meta["train"].get("stride", 1), augment_wrench)
     click.echo(f"fine-tuning {run.label} on {release} [{configs}]", err=True)
     _report(finetune(run, release, configs, config, out, base_share, _epoch_printer(epochs),
                      overwrite=overwrite, verify=not no_verify, notify=_say))
 
 
-EVALUATION_FILES = ("rmse.md", "rmse.csv", "estimate_vs_measured.png")
+EVALUATION_FILES = ("rmse.md", "rmse.csv", "estimate_vs_measured.png", "gain.md")
 
 
 @main.command("evaluate")
@@ -1168,8 +1193,12 @@ EVALUATION_FILES = ("rmse.md", "rmse.csv", "estimate_vs_measured.png")
 @click.option("--out", type=click.Path(file_okay=False), default=None,
               help="Directory for rmse.md, rmse.csv and the episode plot (default: the first model's run).")
 @click.option("--overwrite", is_flag=True, help="Replace an earlier evaluation's files in --out.")
+@click.option("--gain", is_flag=True,
+              help="Also the wrench gain (gain.md): each axis's estimate per unit of a wrench superposed on the "
+                   "currents through the robot's kinematics; 1 senses the axis as physics says, 0 reads it off "
+                   "the motion.")
 @_verify_option
-def evaluate_cmd(models, release, configs, split, out, overwrite, no_verify) -> None:
+def evaluate_cmd(models, release, configs, split, out, overwrite, gain, no_verify) -> None:
     """Per-axis RMSE (Fx Fy Fz in N, Tx Ty Tz in Nm) of models on a split, paper Table I form."""
     _torch()
     from pathlib import Path
@@ -1194,8 +1223,20 @@ def evaluate_cmd(models, release, configs, split, out, overwrite, no_verify) -> 
     (dest / "rmse.md").write_text(table)
     write_csv(scores, dest / "rmse.csv")
     plot_episode(frames, estimates, dest / "estimate_vs_measured.png", dt=frames.period or 0.01)
+    written = "rmse.md, rmse.csv, estimate_vs_measured.png"
+    if gain:
+        from ftcollect.train import gain as wrench_gain
+
+        model = wrench_gain.release_robot(release)
+        some = wrench_gain.episodes_upto(frames, wrench_gain.GAIN_FRAMES)
+        gains = {run.label: wrench_gain.wrench_gain(run, some, model) for run in runs}
+        text = (f"# The wrench gain on {len(some):,} frames of {split} [{configs}]\n\n"
+                + wrench_gain.EXPLAINED + "\n" + wrench_gain.markdown(gains))
+        click.echo(text)
+        (dest / "gain.md").write_text(text)
+        written += ", gain.md"
     click.echo(f"{len(runs)} model(s) on {len(frames):,} frames of {release} [{configs}] {split}; "
-               f"wrote {dest}/rmse.md, rmse.csv, estimate_vs_measured.png")
+               f"wrote {dest}/{written}")
 
 
 @main.command("export")

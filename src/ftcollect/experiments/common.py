@@ -21,6 +21,7 @@ import numpy as np
 
 from ftcollect.collect.episode import Episode
 from ftcollect.control.wrench import FTWrenchSource, WrenchSource
+from ftcollect.errors import ExperimentError
 from ftcollect.experiments.estimators import SENSOR, sources
 from ftcollect.experiments.trace import Trace, TraceData
 from ftcollect.robot import RobotState
@@ -36,6 +37,18 @@ class Estimators:
     # the loop's estimate less its mean over the tare hold (the external wrench is zero there,
     # as the F/T sensor's tare takes it), as the sensor's bias is removed
     tare_estimate: bool = False
+    # (N, Nm): the loop closed on the sensor plus white Gaussian noise of these std per force
+    # and torque axis, fresh each frame: what an unbiased estimator of that error would give;
+    # the task's tolerance to estimation error, measured (the sensor's own run when zero)
+    sensor_noise: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def controller_label(self) -> str:
+        """The controller as the outcome names it: the sensor with its added noise, if any."""
+        f, t = self.sensor_noise
+        if self.controller == SENSOR and (f or t):
+            return f"{SENSOR}+noise-{f:g}N-{t:g}Nm"
+        return self.controller
 
 
 def observe(ep: Episode, config: Estimators) -> Trace:
@@ -47,11 +60,16 @@ def observe(ep: Episode, config: Estimators) -> Trace:
     return trace
 
 
-def loop_source(config: Estimators, trace: Trace, ft: FTWrenchSource) -> WrenchSource:
-    """The wrench the force controller runs on: the tared sensor, or the named estimator
-    (less its mean over the tare hold, with tare_estimate). Called after the hold."""
+def loop_source(config: Estimators, trace: Trace, ft: FTWrenchSource, seed: int) -> WrenchSource:
+    """The wrench the force controller runs on: the tared sensor (plus sensor_noise, its
+    draws from `seed`), or the named estimator (less its mean over the tare hold, with
+    tare_estimate). Called after the hold."""
     if config.controller == SENSOR:
-        return ft
+        f, t = config.sensor_noise
+        return _Noisy(ft, np.array([f] * 3 + [t] * 3), seed) if f or t else ft
+    if any(config.sensor_noise):
+        raise ExperimentError(f"--sensor-noise adds noise to the F/T sensor in the loop; the loop here is closed "
+                              f"on {config.controller}: give it with the sensor's run only")
     source = trace.sources[config.controller]
     if not config.tare_estimate:
         return source
@@ -81,6 +99,20 @@ def retare(ep: Episode, trace: Trace, config: Estimators, source: WrenchSource, 
         trace.offsets[config.controller] = source.offset
 
 
+class _Noisy:
+    """A wrench source plus white Gaussian noise of std `sigma` (6,), one draw per state."""
+
+    def __init__(self, source: WrenchSource, sigma: np.ndarray, seed: int) -> None:
+        self.source, self.sigma = source, sigma
+        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 0x6E6F]))
+        self._stamp, self._noise = -np.inf, np.zeros(6)
+
+    def wrench(self, state: RobotState, rotation: np.ndarray) -> np.ndarray:
+        if state.stamp > self._stamp:
+            self._stamp, self._noise = state.stamp, self.rng.normal(0.0, 1.0, 6) * self.sigma
+        return self.source.wrench(state, rotation) + self._noise
+
+
 class _Less:
     """A wrench source less a constant offset."""
 
@@ -103,9 +135,12 @@ def finish(ep: Episode, trace: Trace, ft: FTWrenchSource | None, outcome: dict[s
     data.write(trace_path(ep.path))
     if score is not None:
         outcome.update(score(data))                  # the caller's dict, for its result's counts
-    record = {"experiment": ep.recipe, "controller": getattr(ep.config, "controller", SENSOR), "episode": ep.spec.index,
+    label = getattr(ep.config, "controller_label", SENSOR)
+    record = {"experiment": ep.recipe, "controller": label, "episode": ep.spec.index,
               "frames": ep.frames, "stop": ep.stop, "tared": ft is not None,
-              "estimate_offset": trace.offsets.get(getattr(ep.config, "controller", SENSOR)), **outcome}
+              "estimate_offset": trace.offsets.get(getattr(ep.config, "controller", SENSOR)),
+              **({"sensor_noise": list(getattr(ep.config, "sensor_noise"))}
+                 if label != getattr(ep.config, "controller", SENSOR) else {}), **outcome}
     outcome_path(ep.path).write_text(json.dumps(record, indent=1, default=_plain) + "\n")
     return data
 

@@ -57,7 +57,7 @@ def run_episode(config: GuideConfig, spec: EpisodeSpec, out_dir: Path, backend: 
         approach(ep, nominal_q, f"the nominal posture of IK class {c.id}", seed=spec.seed)
         ep.start()
         ft = hold_still(ep, nominal_q)
-        fc = ForceController(ep.model, loop_source(config, trace, ft), config.gains, ep.period,
+        fc = ForceController(ep.model, loop_source(config, trace, ft, spec.seed), config.gains, ep.period,
                              selection=TRANSLATION, task_rotation=np.eye(3), bounds=(c.box_min, c.box_max))
         s = ep.robot.read_state()
         fc.reset(s.position)

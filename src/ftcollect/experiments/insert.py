@@ -66,7 +66,7 @@ def run_episode(config: InsertConfig, spec: EpisodeSpec, out_dir: Path, backend:
         approach(ep, q_start, "above the hole")
         ep.start()
         ft = hold_still(ep, q_start)
-        source = loop_source(config, trace, ft)
+        source = loop_source(config, trace, ft, spec.seed)
         fc = ForceController(ep.model, source, config.descend, ep.period,
                              selection=CONTROLLED, compliance_centre=config.compliance_centre)
         trace.phase = "lower"

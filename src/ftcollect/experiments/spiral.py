@@ -138,7 +138,7 @@ def run_episode(config: SpiralConfig, spec: EpisodeSpec, out_dir: Path, backend:
         approach(ep, q_above, "above the plate")
         ep.start()
         ft = hold_still(ep, q_above)
-        fc = ForceController(ep.model, loop_source(cfg, trace, ft), cfg.gains, ep.period, selection=PRESS,
+        fc = ForceController(ep.model, loop_source(cfg, trace, ft, spec.seed), cfg.gains, ep.period, selection=PRESS,
                              task_rotation=plane.rotation)
         fc.reset(ep.robot.read_state().position)
         cycle = ContactCycle(rot, point + plane.normal * (cfg.approach_height + lift))

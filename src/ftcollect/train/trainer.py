@@ -27,6 +27,7 @@ from ftcollect.train.checkpoint import Run, check_run_dir, save_run, writing_run
 from ftcollect.train.data import (HOLDOUT, INPUT_SETS, TARGET, Frames, Normalization, Notify, concat,  # noqa: F401
                                   hold_out_tails, load, notify_or_warn, parse_configs, release_ref, signal_settings,
                                   validation_frames, window_ends)
+from ftcollect.train.gain import Augmentation
 from ftcollect.train.models import Estimator, LinearModel, ModelConfig, build
 from ftcollect.train.plots import plot_curve, plot_ridge
 
@@ -46,6 +47,11 @@ class TrainConfig:
     # share 99 of 100 frames, so an epoch of all of them mostly repeats itself), and is
     # validated on every stride-th validation window (the same ones each epoch)
     stride: int = 1
+    # the std of a random wrench superposed on each training sample through the robot's
+    # kinematics (train/gain.py: Δi = -Jᵀ w / k_t added to the currents, w to the target), as a
+    # multiple of the target's std per axis; 0: off. Every axis is then in the currents at
+    # every state of the data, so the network cannot learn a wrench from the motion alone
+    augment_wrench: float = 0.0
 
     def as_dict(self) -> dict:
         d = asdict(self)
@@ -84,12 +90,19 @@ def pick_device(name: str) -> torch.device:
 class Tensors:
     """A split on the device, normalized, with the indices that end a usable sample."""
 
-    def __init__(self, frames: Frames, norm: Normalization, window: int, device: torch.device) -> None:
+    def __init__(self, frames: Frames, norm: Normalization, window: int, device: torch.device,
+                 augment: Augmentation | None = None) -> None:
         self.x = torch.from_numpy(((frames.x - norm.x_mean) / norm.x_std).astype(np.float32)).to(device)
         self.y = torch.from_numpy(((frames.y - norm.y_mean) / norm.y_std).astype(np.float32)).to(device)
         self.ends = torch.from_numpy(window_ends(frames, window)).to(device)
         self.window = window
         self._offsets = torch.arange(-(window - 1), 1, device=device)
+        self.augment = augment
+        if augment is not None:
+            # per frame, the normalized currents' change per normalized unit of each axis
+            per_unit = augment.per_unit(frames) * (norm.y_std[None, None, :] / norm.x_std[list(augment.currents)][None, :, None])
+            self._per_unit = torch.from_numpy(per_unit.astype(np.float32)).to(device)
+            self._currents = torch.tensor(augment.currents, device=device)
 
     def __len__(self) -> int:
         return len(self.ends)
@@ -98,6 +111,18 @@ class Tensors:
         if self.window == 1:
             return self.x[ends], self.y[ends]
         return self.x[ends[:, None] + self._offsets], self.y[ends]
+
+    def augmented(self, ends: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+        """A batch with a random wrench superposed on each sample (constant over its window):
+        its currents moved as the robot's kinematics carry it to the drives, its target by it."""
+        x, y = self.batch(ends)
+        assert self.augment is not None
+        w = torch.randn(len(ends), 6, generator=gen).to(y.device) * self.augment.scale
+        frames = ends if self.window == 1 else ends[:, None] + self._offsets
+        delta = (self._per_unit[frames] @ w.reshape(-1, *([1] * (self.window > 1)), 6, 1)).squeeze(-1)
+        x = x.clone()
+        x[..., self._currents] += delta
+        return x, y + w
 
 
 def evaluate_loss(net: nn.Module, data: Tensors, batch_size: int = 8192, stride: int = 1) -> float:
@@ -128,7 +153,8 @@ def fit(net: nn.Module, train: Tensors, val: Tensors, config: TrainConfig,
         order = train.ends[perm.to(train.ends.device)]
         total = 0.0
         for start in range(0, len(order), config.batch_size):
-            x, y = train.batch(order[start:start + config.batch_size])
+            ends = order[start:start + config.batch_size]
+            x, y = train.augmented(ends, gen) if train.augment is not None else train.batch(ends)
             loss = nn.functional.mse_loss(net(x), y)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -238,6 +264,9 @@ def _train(release: str | Path, configs: str | tuple[str, ...], config: TrainCon
     if config.inputs not in INPUT_SETS:
         raise TrainError(f"input set {config.inputs!r} is not one of {', '.join(INPUT_SETS)}")
     inputs = INPUT_SETS[config.inputs]
+    if config.augment_wrench and config.model.kind == "linear":
+        raise TrainError("--augment-wrench is for the models trained by gradient (mlp, lstm, cnn); the linear "
+                         "model is solved in closed form on the data as it is")
     names = parse_configs(configs)
     device = pick_device(config.device)
     check_run_dir(out, overwrite)
@@ -254,7 +283,8 @@ def _train(release: str | Path, configs: str | tuple[str, ...], config: TrainCon
         train_frames = concat(train_frames, extra)
     norm = base.normalization if base is not None else Normalization.of(train_frames)
     window = config.model.window
-    train_t = Tensors(train_frames, norm, window, device)
+    augment = Augmentation.of(release, inputs, config.augment_wrench) if config.augment_wrench else None
+    train_t = Tensors(train_frames, norm, window, device, augment)
     val_t = Tensors(val_frames, norm, window, device)
     net = build(config.model, len(inputs), len(TARGET), inputs).to(device)
     if base is not None:
