@@ -433,12 +433,14 @@ def write_paper(study: Study) -> str:
         outcome = f[experiment]["runs"]
         if experiment == "spiral":
             lines += ["", "The task, measured by the F/T sensor over the hold and the spiral (reference 20 N):", "",
-                      "| in the loop | spirals passed | normal force mean (N) | RMS error (N) |", "|---|---:|---:|---:|"]
+                      "| in the loop | spirals passed | normal force mean (N) | RMS error (N) | in the spiral alone (N) |",
+                      "|---|---:|---:|---:|---:|"]
             for name, run in [*outcome.items(), *((f"{k}, estimate tared", v)
                                                   for k, v in f["spiral-tared"]["runs"].items())]:
                 eps = run["episodes"]
                 lines.append(f"| {name} | {sum(bool(e.get('passed')) for e in eps)} of {len(eps)} | "
-                             f"{_mean(eps, 'normal_mean_n')} | {_mean(eps, 'normal_rms_error_n')} |")
+                             f"{_mean(eps, 'normal_mean_n')} | {_mean(eps, 'normal_rms_error_n')} | "
+                             f"{_mean(eps, 'spiral_rms_error_n')} |")
         elif experiment == "guide":
             lines += ["", "The guiding error: the tool's velocity against the admittance law's on the hand's measured "
                       "force (0: follows perfectly; 1: stands still):", "",
