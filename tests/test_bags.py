@@ -184,3 +184,124 @@ def test_an_empty_bag_says_so(tmp_path, bags):
         w.add_connection("/ati/wrench", "geometry_msgs/msg/WrenchStamped", typestore=ts)
     with pytest.raises(MappingError, match="an empty bag"):
         read_bag(empty, TopicMapping.load(mapping_file))
+
+
+def _write_vibrating(path: Path, ros1: bool, js_rate: float, ft_rate: float, seconds: float = 8.0,
+                     duplicates: int = 0) -> None:
+    """Joint states at js_rate; F/T at ft_rate with fx = 3 sin(2π 2 t) + 5 sin(2π 120 t) N,
+    fy a ramp, the rest constant; stamps with 50 µs of jitter; the first `duplicates` joint
+    states written twice."""
+    ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    T = ts.types
+    rng = np.random.default_rng(7)
+    js_t = np.sort(np.arange(0.001, seconds, 1 / js_rate) + rng.normal(0, 5e-5, int(np.ceil((seconds - 0.001) * js_rate))))
+    ft_t = np.sort(np.arange(0.001, seconds, 1 / ft_rate) + rng.normal(0, 5e-5, int(np.ceil((seconds - 0.001) * ft_rate))))
+    extra = {"seq": 0} if ros1 else {}
+    with (Writer1(path) if ros1 else Writer2(path, version=9, storage_plugin=StoragePlugin.SQLITE3)) as w:
+        cj = w.add_connection("/robot/joints", "sensor_msgs/msg/JointState", typestore=ts)
+        cf = w.add_connection("/ati/wrench", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+        for t, kind in sorted([(t, 0) for t in js_t] + [(t, 1) for t in ft_t]):
+            hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+                sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="", **extra)
+            if kind == 0:
+                q = q_of(np.array([t]))[0]
+                msg = T["sensor_msgs/msg/JointState"](header=hdr, name=NAMES, position=q, velocity=np.zeros(0),
+                                                      effort=1000.0 * (q + 1))
+                conn, name = cj, "sensor_msgs/msg/JointState"
+            else:
+                v3 = T["geometry_msgs/msg/Vector3"]
+                fx = 3 * np.sin(2 * np.pi * 2 * t) + 5 * np.sin(2 * np.pi * 120 * t)
+                msg = T["geometry_msgs/msg/WrenchStamped"](header=hdr, wrench=T["geometry_msgs/msg/Wrench"](
+                    force=v3(x=fx, y=t, z=-1.0), torque=v3(x=0.1, y=0.2, z=0.3)))
+                conn, name = cf, "geometry_msgs/msg/WrenchStamped"
+            data = ts.serialize_ros1(msg, name) if ros1 else ts.serialize_cdr(msg, name)
+            w.write(conn, int(t * 1e9) + 1_000_000, data)
+            if kind == 0 and duplicates > 0:
+                duplicates -= 1
+                w.write(conn, int(t * 1e9) + 1_000_000, data)
+
+
+def _amplitude(t: np.ndarray, y: np.ndarray, hz: float) -> float:
+    a = np.column_stack([np.sin(2 * np.pi * hz * t), np.cos(2 * np.pi * hz * t), np.ones_like(t)])
+    c = np.linalg.lstsq(a, y, rcond=None)[0]
+    return float(np.hypot(c[0], c[1]))
+
+
+def test_a_fast_ft_stream_is_low_passed_before_it_is_downsampled(tmp_path):
+    """1 kHz F/T to 100 Hz: a 5 N vibration at 120 Hz (which point-wise sampling folds to
+    20 Hz) is gone by ≥ 40 dB, a 2 Hz signal keeps its amplitude within 0.5 %, a ramp its
+    timing (the filter's delay is compensated); the filter is recorded."""
+    bag = tmp_path / "vibrating.bag"
+    _write_vibrating(bag, ros1=True, js_rate=125.0, ft_rate=1000.0)
+    mapping = TopicMapping(joint_states="/robot/joints", joint_names=tuple(NAMES), current_scale=0.001,
+                           wrench="/ati/wrench", rate=100.0)
+    data = read_bag(bag, mapping)
+    (seg,) = data.segments
+    inner = (seg.time > 0.5) & (seg.time < seg.time[-1] - 0.5)
+    t, fx = seg.time[inner], seg.wrench[inner, 0]
+    assert abs(_amplitude(t, fx, 2.0) - 3.0) < 0.005 * 3.0
+    alias = _amplitude(t, fx, 20.0)                      # where 120 Hz lands at 100 Hz
+    assert 20 * np.log10(5.0 / max(alias, 1e-12)) >= 40.0, alias
+    np.testing.assert_allclose(seg.wrench[:, 1], seg.time, atol=2e-3)   # the ramp: no delay, edges too
+    np.testing.assert_allclose(seg.position, q_of(seg.time), atol=2e-4)
+    ft = data.streams["wrench"]
+    assert abs(ft["native_hz"] - 1000.0) < 1.0 and ft["antialias"]["stopband_hz"] == 50.0
+    assert ft["antialias"]["stopband_db"] >= 40.0 and "zero phase" in ft["antialias"]["filter"]
+    assert data.streams["joint_states"]["method"].startswith("anti-aliasing")    # 125 Hz -> 100 Hz too
+    # sampled point-wise, the vibration would fold in at its full 5 N
+    pointwise = 3 * np.sin(2 * np.pi * 2 * t) + 5 * np.sin(2 * np.pi * 120 * t)
+    assert _amplitude(t, pointwise, 20.0) > 4.9
+    # the release records it per source, and says when the output is faster than a stream
+    r = CliRunner().invoke(main, ["convert", str(bag), "--mapping", str(_mapping_file(tmp_path, rate=250.0)),
+                                  "--name", "v", "--version", "0.1.0", "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 0, r.output
+    assert "joint_states comes at 125 Hz, below the output's 250 Hz" in r.output
+    manifest = json.loads((tmp_path / "reg" / "v" / "0.1.0" / "manifest.json").read_text())
+    streams = manifest["sources"][0]["streams"]
+    assert streams["wrench"]["antialias"]["stopband_hz"] == 125.0 and "antialias" not in streams["joint_states"]
+
+
+def _mapping_file(root: Path, **keys) -> Path:
+    path = root / "vib.toml"
+    path.write_text(MAPPING.replace("rate = 100.0", f"rate = {keys.get('rate', 100.0)}"))
+    return path
+
+
+def test_a_duplicated_message_is_counted_once_and_a_bag_directory_is_hashed_file_by_file(tmp_path):
+    bag = tmp_path / "dups_bag"
+    _write_vibrating(bag, ros1=False, js_rate=100.0, ft_rate=100.0, seconds=3.0, duplicates=30)
+    r = CliRunner().invoke(main, ["convert", str(bag), "--mapping", str(_mapping_file(tmp_path)),
+                                  "--name", "d", "--version", "0.1.0", "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 0, r.output
+    manifest = json.loads((tmp_path / "reg" / "d" / "0.1.0" / "manifest.json").read_text())
+    assert manifest["dropped"] == {"joint_states: duplicated stamp": 30}
+    (source,) = manifest["sources"]
+    files = {str(f.relative_to(bag)) for f in bag.rglob("*") if f.is_file()}
+    assert set(source["files_sha256"]) == files and "metadata.yaml" in files and len(files) >= 2
+    from ftcollect.datasets.release import sha256_of
+    assert all(source["files_sha256"][f] == sha256_of(bag / f) for f in files)
+
+
+@pytest.mark.parametrize("line, said", [
+    ('rate = "100"', "rate = '100' (a string) must be a number"),
+    ("rate = 0", "rate = 0.0: the output clock's rate in Hz, above 0"),
+    ('joint_names = "shoulder_pan"', "joint_names = 'shoulder_pan' (a string) must be an array of strings"),
+    ("tool_com = [0.0, 0.1]", "tool_com = [0.0, 0.1] (an array) must be an array of 3 numbers"),
+    ("current_scale = 0", "current_scale = 0.0: the factor to SI units"),
+    ('current_field = "efort"', "current_field = 'efort': /robot/joints (sensor_msgs/msg/JointState) has no such "
+                                "field; its fields: effort, header, name, position, velocity"),
+    ('wrench = "/robot/joints"', "wrench = '/robot/joints' in ros2_bag carries sensor_msgs/msg/JointState, not "
+                                 "geometry_msgs/msg/WrenchStamped"),
+    ('current_topic = "/ati/wrench"', "current_field = 'effort': /ati/wrench (geometry_msgs/msg/WrenchStamped) has "
+                                      "no such field; its fields: header, wrench"),
+])
+def test_a_bad_mapping_value_is_one_line_naming_the_key_and_what_it_needs(bags, tmp_path, line, said):
+    ros2, _, mapping_file = bags
+    key = line.split(" = ")[0]
+    kept = [x for x in mapping_file.read_text().splitlines() if not x.startswith(key + " ")]
+    bad = tmp_path / "bad.toml"
+    bad.write_text("\n".join(kept + [line]) + "\n")
+    r = CliRunner().invoke(main, ["convert", str(ros2), "--mapping", str(bad), "--name", "x", "--version", "0.1.0",
+                                  "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 1, r.output
+    assert said in r.output and "Traceback" not in r.output, r.output

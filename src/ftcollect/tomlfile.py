@@ -10,6 +10,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import tomllib
+import types
+import typing
 from collections.abc import Collection, Mapping
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -45,6 +47,84 @@ def check_keys(raw: Mapping[str, Any], known: Collection[str], error: type[Ftcol
 
 
 def from_table(kind: type[T], raw: Mapping[str, Any], error: type[FtcollectError], where: str) -> T:
-    """A dataclass of `kind` from a table of its fields (TOML arrays become tuples)."""
+    """A dataclass of `kind` from a table of its fields (TOML arrays become tuples, integers
+    given for a float become floats), each value checked against its field's type: a value
+    of another type raises `error` naming the key, what it got and what it needs."""
     check_keys(raw, {f.name for f in dataclasses.fields(kind)}, error, where)  # type: ignore[arg-type]
-    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    hints = typing.get_type_hints(kind)
+    return kind(**{k: _checked(k, v, hints.get(k, Any), error, where) for k, v in raw.items()})
+
+
+def _checked(key: str, value: Any, hint: Any, error: type[FtcollectError], where: str) -> Any:
+    ok, out = _conforms(value, hint)
+    if not ok:
+        raise error(f"{where}: {key} = {value!r} ({_toml_type(value)}) must be {_describe(hint)}")
+    return out
+
+
+def _conforms(value: Any, hint: Any) -> tuple[bool, Any]:
+    """(whether value is of type hint, the value as the field holds it)."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is Any or isinstance(hint, TypeVar):
+        return True, tuple(value) if isinstance(value, list) else value
+    if hint is float:
+        return (isinstance(value, (int, float)) and not isinstance(value, bool)), float(value) \
+            if isinstance(value, (int, float)) and not isinstance(value, bool) else value
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool), value
+    if hint in (str, bool):
+        return isinstance(value, hint), value
+    if origin is typing.Literal:           # the dataclass's own check says what each choice means
+        return True, value
+    if origin in (typing.Union, types.UnionType):
+        for a in args:
+            ok, out = _conforms(value, a)
+            if ok:
+                return True, out
+        return False, value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            return False, value
+        items = args[:1] * len(value) if len(args) == 2 and args[1] is Ellipsis else args
+        if len(items) != len(value):
+            return False, value
+        checked = [_conforms(v, a) for v, a in zip(value, items)]
+        return all(ok for ok, _ in checked), tuple(out for _, out in checked)
+    if hint is type(None):
+        return value is None, value
+    return True, tuple(value) if isinstance(value, list) else value      # a type these tables do not check
+
+
+def _describe(hint: Any) -> str:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is float:
+        return "a number"
+    if hint is int:
+        return "an integer"
+    if hint is str:
+        return "a string (in quotes)"
+    if hint is bool:
+        return "true or false"
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in args if a is not type(None))
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"an array of {_plural(args[0])}"
+        if len(set(args)) == 1:
+            return f"an array of {len(args)} {_plural(args[0])}"
+        return f"an array of {len(args)}: " + ", ".join(_describe(a) for a in args)
+    return getattr(hint, "__name__", str(hint))
+
+
+def _plural(hint: Any) -> str:
+    return {float: "numbers", int: "integers", str: "strings", bool: "booleans"}.get(hint, _describe(hint))
+
+
+def _toml_type(value: Any) -> str:
+    for t, name in ((bool, "a boolean"), (int, "an integer"), (float, "a number"), (str, "a string"),
+                    ((list, tuple), "an array"), (dict, "a table")):
+        if isinstance(value, t):
+            return name
+    return type(value).__name__

@@ -26,9 +26,12 @@ The release records effort_quantity per config (manifest.json's effort): its i1.
 hold that quantity, and a model trained on one refuses the other.
 
 Real bags are messy: every stream is sorted by stamp, exact duplicates dropped,
-non-finite samples dropped (each counted per reason), then linearly interpolated onto the
-output clock within the spans all streams cover; a gap longer than max_gap in any stream
-ends one segment (episode) and starts the next.
+non-finite samples dropped (each counted per reason), then put on the output clock within
+the spans all streams cover: a stream faster than the output low-passed first, without
+delay (datasets/resample.py: F/T at 1 kHz holds vibration that point-wise sampling would fold
+into the model's band), then linearly interpolated; a stream slower than the output is
+interpolated and said. A gap longer than max_gap in any stream ends one segment (episode)
+and starts the next.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader
 
+from ftcollect.datasets.resample import lowpass, native_rate
 from ftcollect.errors import MappingError
 from ftcollect.logfile.format import EFFORT_UNITS, EffortQuantity
 from ftcollect.schemas import typestore
@@ -69,6 +73,17 @@ class TopicMapping:
     tool_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.rate) and self.rate > 0):
+            raise MappingError(f"rate = {self.rate!r}: the output clock's rate in Hz, above 0 (e.g. 100.0)")
+        if not (np.isfinite(self.max_gap) and self.max_gap > 0):
+            raise MappingError(f"max_gap = {self.max_gap!r}: the seconds without a sample that split an episode, "
+                               "above 0 (e.g. 0.1)")
+        for key in ("current_scale", "force_scale", "torque_scale"):
+            value = getattr(self, key)
+            if not (np.isfinite(value) and value != 0):
+                raise MappingError(f"{key} = {value!r}: the factor to SI units, finite and not 0 (0.001 for mA)")
+        if not (np.isfinite(self.tool_mass) and self.tool_mass >= 0):
+            raise MappingError(f"tool_mass = {self.tool_mass!r}: kg, 0 or more (0: no gravity compensation)")
         if self.effort_quantity not in EFFORT_UNITS:
             raise MappingError(f"effort_quantity = {self.effort_quantity!r}: write \"current\" ({self.current_field} "
                                "is the motor current, A after current_scale) or \"torque\" (the joint torque, Nm "
@@ -107,6 +122,10 @@ class BagData:
     segments: list[Segment]
     dropped: Counter = field(default_factory=Counter)
     repaired: Counter = field(default_factory=Counter)
+    # per stream (joint_states, current, wrench): its own rate and what was done to put it
+    # on the output clock (the anti-aliasing low-pass where it was downsampled)
+    streams: dict[str, dict] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
 
 
 def _stamp(msg, log_time: int, mode: str) -> float:
@@ -189,15 +208,18 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
         raise MappingError(f"{p.name} has no messages on {mapping.joint_states} or {mapping.wrench} (an empty bag)")
     if len(names) != 6:
         raise MappingError(f"{len(names)} joints in {mapping.joint_states}; the frame schema has 6")
-    q_t, q = clean_stream("joint_states", np.array(js_t), np.array(js_q), dropped, repaired)
     if mapping.current_topic:
+        q_t, q = clean_stream("joint_states", np.array(js_t), np.array(js_q), dropped, repaired)
         i_t, i = clean_stream("current", np.array(cur_t), np.array(cur_v) * mapping.current_scale, dropped, repaired)
-    else:
-        i_t, i = clean_stream("current", np.array(js_t), np.array(js_i) * mapping.current_scale, dropped, repaired)
+    else:                   # one message, one sample: cleaned (and each drop counted) once
+        q_t, both = clean_stream("joint_states", np.array(js_t),
+                                 np.hstack([np.array(js_q), np.array(js_i) * mapping.current_scale]), dropped, repaired)
+        q, i_t, i = both[:, :6], q_t, both[:, 6:]
     scale = np.array([mapping.force_scale] * 3 + [mapping.torque_scale] * 3)
     w_t, w = clean_stream("wrench", np.array(ft_t), np.array(ft_v) * scale, dropped, repaired)
-    segments = _resample([(q_t, q), (i_t, i), (w_t, w)], mapping, dropped)
-    return BagData(path=p, segments=segments, dropped=dropped, repaired=repaired)
+    bag = BagData(path=p, segments=[], dropped=dropped, repaired=repaired)
+    bag.segments = _resample({"joint_states": (q_t, q), "current": (i_t, i), "wrench": (w_t, w)}, mapping, bag)
+    return bag
 
 
 # what the mapped topics must carry: (mapping key, message types read)
@@ -228,19 +250,38 @@ def _spans(t: np.ndarray, max_gap: float) -> list[tuple[float, float]]:
     return list(zip(starts, ends))
 
 
-def _resample(streams, mapping: TopicMapping, dropped: Counter) -> list[Segment]:
-    """The output clock over the spans every stream covers without a gap."""
-    spans = _spans(streams[0][0], mapping.max_gap)
-    for t, _ in streams[1:]:
+def _resample(streams: dict[str, tuple[np.ndarray, np.ndarray]], mapping: TopicMapping, bag: BagData
+              ) -> list[Segment]:
+    """The output clock over the spans every stream covers without a gap; each stream faster
+    than the output low-passed first (datasets/resample.py), each one slower said."""
+    series = list(streams.values())
+    spans = _spans(series[0][0], mapping.max_gap)
+    for t, _ in series[1:]:
         other = _spans(t, mapping.max_gap)
         spans = [(max(a, c), min(b, d)) for a, b in spans for c, d in other if min(b, d) > max(a, c)]
-    dt = 1.0 / mapping.rate
+    rate = mapping.rate
+    for name, (t, _) in streams.items():
+        native = native_rate(t)
+        bag.streams[name] = {"native_hz": native, "output_hz": rate, "method": "linear interpolation"}
+        if 0 < native < rate * (1 - 1e-3):
+            bag.warnings.append(f"{bag.path.name}: {name} comes at {native:.4g} Hz, below the output's {rate:g} Hz: "
+                                "its frames between samples are interpolated, not measured (rate = \"native\" "
+                                "keeps the joint states' own clock)")
+    dt = 1.0 / rate
     segments = []
     for a, b in spans:
         clock = a + np.arange(int(np.floor((b - a) / dt + 1e-9)) + 1) * dt
         if len(clock) < 2:
-            dropped["segment shorter than two output samples"] += 1
+            bag.dropped["segment shorter than two output samples"] += 1
             continue
-        cols = [np.column_stack([np.interp(clock, t, v[:, k]) for k in range(v.shape[1])]) for t, v in streams]
+        cols = []
+        for name, (t, v) in streams.items():
+            # the span's samples and one beyond each end (the edges are interpolated between them)
+            lo, hi = max(int(np.searchsorted(t, a, "right")) - 1, 0), int(np.searchsorted(t, b, "left")) + 1
+            ts, vs, filt = lowpass(t[lo:hi], v[lo:hi], rate)
+            if filt is not None:
+                bag.streams[name].update(method="anti-aliasing low-pass, then linear interpolation",
+                                         antialias=filt.as_dict())
+            cols.append(np.column_stack([np.interp(clock, ts, vs[:, k]) for k in range(vs.shape[1])]))
         segments.append(Segment(time=clock, position=cols[0], current=cols[1], wrench=cols[2]))
     return segments

@@ -241,9 +241,12 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
                    effort)
 
 
-def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions) -> list[Episode]:
+def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions, warn: Warn | None = None
+                      ) -> list[Episode]:
     """A foreign bag -> one episode per gap-free segment, resampled to the mapping's rate."""
     bag = read_bag(path, mapping)
+    for message in bag.warnings:
+        (warn or _warn_default)(message)
     stem = path.name.removesuffix(".bag").removesuffix(".mcap")
     ik = _KINEMATICS.get(("vs060", None))
     if mapping.robot == "vs060" and ik is None:
@@ -251,7 +254,9 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
     tool = ToolInfo(name=None, mass=mapping.tool_mass, com=np.asarray(mapping.tool_com, dtype=float),
                     tip=np.zeros(3))
     classes = load_ik_classes() if mapping.robot == "vs060" and mapping.ik_class == 0 else None
-    digest = sha256_of(path) if path.is_file() else None
+    # a rosbag2 directory: every file of it (metadata.yaml and its storage files)
+    digest: str | dict[str, str] = sha256_of(path) if path.is_file() else {
+        str(f.relative_to(path)): sha256_of(f) for f in sorted(path.rglob("*")) if f.is_file()}
     out = []
     for k, seg in enumerate(bag.segments):
         eid = f"{stem}_seg{k:03d}"
@@ -267,9 +272,8 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
         table, floats = episode_table(eid, mapping.recipe, ik_class, seg.time - seg.time[0],
                                        seg.position, qd, qdd, seg.current, wrench, None)
         source = {"file": path.name, "frames": len(seg.time), "episode": eid,
-                  "segment": [float(seg.time[0]), float(seg.time[-1])]}
-        if digest:
-            source["sha256"] = digest
+                  "segment": [float(seg.time[0]), float(seg.time[-1])], "streams": bag.streams}
+        source["sha256" if isinstance(digest, str) else "files_sha256"] = digest
         dropped = dict(bag.dropped) if k == 0 else {}
         repaired = dict(bag.repaired) if k == 0 else {}
         out.append(Episode(eid, mapping.recipe, ik_class, table, moments(floats), source, dropped, repaired,
@@ -552,7 +556,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     _check_duplicates(episodes, {episode_id(f): f for f in files})
     for done, bag in enumerate(bags, len(files) + 1):
         assert mapping is not None
-        episodes += episodes_from_bag(bag, mapping, options)
+        episodes += episodes_from_bag(bag, mapping, options, note)
         step(done, total)
     if not episodes:
         raise ReleaseError(f"no episode to convert: every input was left out ({said[-1] if said else 'no frames'})")
@@ -614,7 +618,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                           "salvage": "logs cut short: the frames of their complete chunks (see sources[].salvaged)",
                           "resampling": None if mapping is None else
                           {"rate": mapping.rate, "max_gap": mapping.max_gap, "stamps": mapping.stamps,
-                           "method": "linear interpolation"},
+                           "method": "each stream faster than the rate low-passed (sources[].streams: its filter, "
+                                     "cut-off and compensated delay), then linear interpolation"},
                           "mapping": None if mapping is None else {k: (list(v) if isinstance(v, tuple) else v)
                                                                    for k, v in mapping.__dict__.items()}},
         }
