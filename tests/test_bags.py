@@ -305,3 +305,57 @@ def test_a_bad_mapping_value_is_one_line_naming_the_key_and_what_it_needs(bags, 
                                   "--out", str(tmp_path / "reg")])
     assert r.exit_code == 1, r.output
     assert said in r.output and "Traceback" not in r.output, r.output
+
+
+def test_without_joint_names_the_order_is_taken_only_where_it_is_known(bags, tmp_path):
+    """The bag publishes elbow, shoulder_pan, ... (not a robot ftcollect knows): without
+    joint_names its order cannot be trusted (q1 would be the elbow) and is refused; with
+    joint_order = "as-published" it is taken as it comes, and recorded."""
+    ros2, _, mapping_file = bags
+    text = "\n".join(x for x in mapping_file.read_text().splitlines() if not x.startswith("joint_names"))
+    blind = tmp_path / "blind.toml"
+    blind.write_text(text + "\n")
+    r = CliRunner().invoke(main, ["convert", str(ros2), "--mapping", str(blind), "--name", "x", "--version", "0.1.0",
+                                  "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 1 and "names its joints elbow, shoulder_pan" in r.output and "joint_names" in r.output
+    assert "Traceback" not in r.output
+    published = tmp_path / "published.toml"
+    published.write_text(text + '\njoint_order = "as-published"\n')
+    r = CliRunner().invoke(main, ["convert", str(ros2), "--mapping", str(published), "--name", "x", "--version",
+                                  "0.1.0", "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 0, r.output
+    manifest = json.loads((tmp_path / "reg" / "x" / "0.1.0" / "manifest.json").read_text())
+    assert {tuple(s["joint_names"]) for s in manifest["sources"]} == {tuple(NAMES[k] for k in ORDER)}
+    data = read_bag(ros2, TopicMapping.load(published))
+    np.testing.assert_allclose(data.segments[0].position, q_of(data.segments[0].time)[:, ORDER], atol=2e-4)
+    with pytest.raises(MappingError, match="joint_order = 'sorted'"):
+        TopicMapping.from_dict({"joint_order": "sorted"})
+
+
+def test_a_bag_of_a_known_robot_needs_no_joint_names(tmp_path):
+    """Names that are the mapped robot's own are put in its order, whatever order they come in."""
+    from ftcollect.datasets.bags import robot_joint_names
+    own = robot_joint_names("vs060")
+    assert len(own) == 6 and robot_joint_names("no-such-robot") == ()
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    path = tmp_path / "vs060_bag"
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        cf = w.add_connection("/ft", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+        for k in range(300):
+            t = 0.01 * k + 0.001
+            hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=0, nanosec=int(t * 1e9)),
+                                           frame_id="")
+            q = q_of(np.array([t]))[0]
+            w.write(cj, int(t * 1e9), ts.serialize_cdr(T["sensor_msgs/msg/JointState"](
+                header=hdr, name=[own[j] for j in ORDER], position=q[ORDER], velocity=np.zeros(0),
+                effort=q[ORDER]), "sensor_msgs/msg/JointState"))
+            v3 = T["geometry_msgs/msg/Vector3"]
+            w.write(cf, int(t * 1e9), ts.serialize_cdr(T["geometry_msgs/msg/WrenchStamped"](
+                header=hdr, wrench=T["geometry_msgs/msg/Wrench"](force=v3(x=1.0, y=0.0, z=0.0),
+                                                                 torque=v3(x=0.0, y=0.0, z=0.0))),
+                "geometry_msgs/msg/WrenchStamped"))
+    data = read_bag(path, TopicMapping(wrench="/ft", robot="vs060", ik_class=1))
+    assert data.joint_names == own
+    np.testing.assert_allclose(data.segments[0].position, q_of(data.segments[0].time), atol=2e-4)

@@ -5,6 +5,8 @@ A mapping (TOML, or the same keys from flags) says where things are:
 
     joint_states = "/arm/joint_states"     # sensor_msgs/JointState: position (and effort)
     joint_names = ["j1", "j2", "j3", "j4", "j5", "j6"]   # output order, matched by name
+    joint_order = ""                       # without joint_names: "as-published" takes the bag's
+                                           #   order; else the names must be `robot`'s own
     current_topic = ""                     # "" = JointState.effort of joint_states
     current_field = "effort"
     effort_quantity = "current"            # what that field holds: "current" (motor current,
@@ -45,8 +47,10 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 
 from ftcollect.datasets.resample import lowpass, native_rate
-from ftcollect.errors import MappingError
+from ftcollect.errors import MappingError, RobotDescriptionError
 from ftcollect.logfile.format import EFFORT_UNITS, EffortQuantity
+from ftcollect.robots.model import RobotModel
+from ftcollect.robots.scene import SceneConfig
 from ftcollect.schemas import typestore
 from ftcollect.tomlfile import from_table, read_toml
 
@@ -56,6 +60,9 @@ from ftcollect.tomlfile import from_table, read_toml
 class TopicMapping:
     joint_states: str = "/joint_states"
     joint_names: tuple[str, ...] = ()
+    # without joint_names: "" takes the bag's names only where they are the mapped robot's
+    # own; "as-published" takes the order the bag publishes them in, whatever they are
+    joint_order: str = ""
     current_topic: str = ""
     current_field: str = "effort"
     effort_quantity: EffortQuantity = "current"     # what current_field holds: motor current or joint torque
@@ -101,6 +108,9 @@ class TopicMapping:
             if str(exc).startswith(where):
                 raise
             raise MappingError(f"{where}: {exc}") from exc
+        if m.joint_order not in ("", "as-published"):
+            raise MappingError(f"joint_order = {m.joint_order!r}: leave it out and give joint_names, or write "
+                               "\"as-published\" to take the joints in the order the bag publishes them")
         if m.stamps not in ("header", "log"):
             raise MappingError(f"stamps must be 'header' or 'log', got {m.stamps!r}")
         return m
@@ -126,6 +136,7 @@ class BagData:
     # on the output clock (the anti-aliasing low-pass where it was downsampled)
     streams: dict[str, dict] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    joint_names: tuple[str, ...] = ()     # the bag's joints in the order of the columns q1..q6
 
 
 def _stamp(msg, log_time: int, mode: str) -> float:
@@ -184,7 +195,7 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
             if conn.topic == mapping.joint_states:
                 msg_names = list(msg.name)
                 if not names:
-                    names = tuple(msg_names)
+                    names = _published_order(tuple(msg_names), mapping)
                 try:
                     idx = [msg_names.index(n) for n in names]
                 except ValueError as exc:
@@ -217,9 +228,34 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
         q, i_t, i = both[:, :6], q_t, both[:, 6:]
     scale = np.array([mapping.force_scale] * 3 + [mapping.torque_scale] * 3)
     w_t, w = clean_stream("wrench", np.array(ft_t), np.array(ft_v) * scale, dropped, repaired)
-    bag = BagData(path=p, segments=[], dropped=dropped, repaired=repaired)
+    bag = BagData(path=p, segments=[], dropped=dropped, repaired=repaired, joint_names=tuple(names))
     bag.segments = _resample({"joint_states": (q_t, q), "current": (i_t, i), "wrench": (w_t, w)}, mapping, bag)
     return bag
+
+
+def robot_joint_names(robot: str) -> tuple[str, ...]:
+    """The joint names of a robot description ftcollect ships (robots/), base to tool; ()
+    for none or one it does not know."""
+    if not robot:
+        return ()
+    try:
+        return tuple(RobotModel.load(SceneConfig(robot=robot, tool=None)).joint_names)
+    except RobotDescriptionError:
+        return ()
+
+
+def _published_order(published: tuple[str, ...], mapping: TopicMapping) -> tuple[str, ...]:
+    """The bag's joints as published, where the mapping allows it: they are the mapped
+    robot's own names (put in its order), or joint_order = "as-published"."""
+    own = robot_joint_names(mapping.robot)
+    if own and set(own) == set(published):
+        return own
+    if mapping.joint_order == "as-published":
+        return published
+    whose = f"{mapping.robot}'s ({', '.join(own)})" if own else "a robot ftcollect knows (robot = ...)"
+    raise MappingError(f"{mapping.joint_states} names its joints {', '.join(published)}, which are not {whose}: "
+                       "the order of q1..q6 cannot be known from them. Set joint_names = [...] to the bag's names "
+                       "base to tool, or joint_order = \"as-published\" if the bag publishes them in that order")
 
 
 # what the mapped topics must carry: (mapping key, message types read)

@@ -272,7 +272,8 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
         table, floats = episode_table(eid, mapping.recipe, ik_class, seg.time - seg.time[0],
                                        seg.position, qd, qdd, seg.current, wrench, None)
         source = {"file": path.name, "frames": len(seg.time), "episode": eid,
-                  "segment": [float(seg.time[0]), float(seg.time[-1])], "streams": bag.streams}
+                  "segment": [float(seg.time[0]), float(seg.time[-1])], "streams": bag.streams,
+                  "joint_names": list(bag.joint_names)}
         source["sha256" if isinstance(digest, str) else "files_sha256"] = digest
         dropped = dict(bag.dropped) if k == 0 else {}
         repaired = dict(bag.repaired) if k == 0 else {}
