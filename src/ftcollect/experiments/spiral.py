@@ -2,8 +2,9 @@
 
 On the plate of one IK class: a planned move above a point of the plate with the pin tilted
 10 degrees from the plate's normal (a random axis and yaw, from the episode's seed); the F/T
-tare; the press under admittance control of the normal force to 20 N; the hold, still and
-pressed (the paper's static 3-8 s), then a slide along an Archimedean spiral r = pitch * θ / 2π
+tare; the press under admittance control of the normal force to 20 N until the loop's force
+is stable there (within 10 % for 0.5 s: the paper slides "once the force was stabilized");
+the hold, still and pressed (the paper's static 3-8 s), then a slide along an Archimedean spiral r = pitch * θ / 2π
 out from the contact point at constant speed along the curve, a trajectory the csds recipe
 never makes (it slides straight), the normal force still controlled; and lift-off.
 
@@ -57,6 +58,11 @@ class SpiralConfig(RecipeConfig, Estimators):
     approach_height: float = 0.015     # m above the plate where the press starts
     approach_speed: float = 0.005      # m/s
     contact_threshold: float = 1.0     # N of (estimated) normal force that means contact
+    # the hold starts once the force is stable (the paper: "slid ... once the force was
+    # stabilized"): the loop's normal force within settle_band of the reference for settle_s
+    settle_s: float = 0.5
+    settle_band: float = 0.1           # of the reference
+    settle_timeout_s: float = 8.0
     max_press_depth: float = 0.005     # m below the plate's surface the commanded tip may press
     approach_timeout_s: float = 8.0
     plate_margin: float = 0.03         # m kept from the plate's edges
@@ -149,6 +155,9 @@ def run_episode(config: SpiralConfig, spec: EpisodeSpec, out_dir: Path, backend:
         outcome["touched"] = cycle.touched
         if cycle.touched and not ep.done:
             ep.event("contact")
+            trace.phase = "settle"
+            outcome["settled_s"] = _settle(ep, fc, cycle, cfg)
+            ep.event("settled" if outcome["settled_s"] is not None else "not_settled")
             trace.phase = "hold"
             ep.event("hold_start")
             ep.loop.run(_pressed(ep, fc, cycle, [cycle.p] * int(round(cfg.hold_s / ep.period))))
@@ -195,6 +204,28 @@ def _press(ep: Episode, fc: ForceController, cycle: ContactCycle, plane: Plane, 
                 ep.event("press_limit", depth_mm=cfg.max_press_depth * 1e3)
                 return
     ep.loop.run(pressing())
+
+
+def _settle(ep: Episode, fc: ForceController, cycle: ContactCycle, cfg: SpiralConfig) -> float | None:
+    """Pressed at the contact point until the loop's normal force has stayed within
+    settle_band of the reference for settle_s (s from the contact), or settle_timeout_s
+    passed (None). An estimator whose bias says contact in the air goes on pressing under
+    admittance here until it senses the plate, as the sensor would."""
+    need = max(1, int(round(cfg.settle_s / ep.period)))
+    band = cfg.settle_band * cfg.force
+    state = {"in_band": 0, "k": 0}
+
+    def pressing() -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        for _ in range(int(round(cfg.settle_timeout_s / ep.period))):
+            s = ep.robot.read_state()
+            command = fc.command(s, (cycle.rotation, cycle.p), ep.reference)
+            state["in_band"] = state["in_band"] + 1 if abs(fc.wrench[NORMAL] - cfg.force) <= band else 0
+            state["k"] += 1
+            yield command
+            if state["in_band"] >= need:
+                return
+    ep.loop.run(pressing())
+    return state["k"] * ep.period if state["in_band"] >= need else None
 
 
 def _pressed(ep: Episode, fc: ForceController, cycle: ContactCycle, nominal: list[np.ndarray]
