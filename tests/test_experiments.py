@@ -107,7 +107,7 @@ def test_spiral_holds_20_n_on_the_sensor_and_fails_visibly_with_a_useless_estima
     outcome = json.loads((out / "outcome.json").read_text())["runs"]
     assert set(outcome) == {"ft", "gmo", "zero"}
     sensor = outcome["ft"]["episodes"][0]
-    # the sensor in the loop: contact, the whole spiral, 20 N held (measured 1.3 N RMS, 19.9 N mean)
+    # the sensor in the loop: contact, the whole spiral, 20 N held (measured 0.5 N RMS, 20.1 N mean)
     assert outcome["ft"]["passed"] and sensor["touched"] and sensor["completed"]
     assert abs(sensor["normal_mean_n"] - 20.0) < 1.5 and sensor["normal_rms_error_n"] < 3.0
     assert abs(sensor["true_normal_rms_error_n"] - sensor["normal_rms_error_n"]) < 0.5
