@@ -359,3 +359,42 @@ def test_a_bag_of_a_known_robot_needs_no_joint_names(tmp_path):
     data = read_bag(path, TopicMapping(wrench="/ft", robot="vs060", ik_class=1))
     assert data.joint_names == own
     np.testing.assert_allclose(data.segments[0].position, q_of(data.segments[0].time), atol=2e-4)
+
+
+def test_the_manifest_and_card_say_what_was_done_to_a_bags_wrench(bags, tmp_path):
+    """A bag's F/T is kept as recorded unless the mapping says what to take off: with
+    still = [t0, t1] the mean there is the bias (taken off every frame, recorded), and
+    --no-tare keeps it; the card says which, per config."""
+    ros2, _, mapping_file = bags
+
+    def convert(mapping: str, name: str, *extra: str) -> tuple[dict, str, pd.DataFrame]:
+        path = tmp_path / f"{name}.toml"
+        path.write_text(mapping_file.read_text() + mapping)
+        r = CliRunner().invoke(main, ["convert", str(ros2), "--mapping", str(path), "--name", name,
+                                      "--version", "0.1.0", "--out", str(tmp_path / "reg"), *extra])
+        assert r.exit_code == 0, r.output
+        root = tmp_path / "reg" / name / "0.1.0"
+        frames = pd.concat(pd.read_parquet(p) for p in sorted(root.glob("data/fsds_ik4/*.parquet")))
+        return json.loads((root / "manifest.json").read_text()), (root / "README.md").read_text(), frames
+
+    manifest, card, raw = convert("", "asis")
+    assert all(s["wrench"] == {"tool_weight": None, "bias": None} for s in manifest["sources"])
+    assert "| fsds_ik4 | motor current (A) | not removed | not removed |" in card
+    assert "weight removed" not in card
+    # fx = t (the header stamp, s): over [1, 2] s from the first message its mean is ~1.5 N
+    manifest, card, tared = convert("still = [1.0, 2.0]\n", "tared")
+    bias = manifest["sources"][0]["wrench"]["bias"]
+    assert bias["still_s"] == [1.0, 2.0] and abs(bias["value"][0] - 1.5) < 0.02 and abs(bias["value"][3] - 0.1) < 1e-6
+    assert {tuple(s["wrench"]["bias"]["value"]) for s in manifest["sources"]} == {tuple(bias["value"])}  # one per bag
+    np.testing.assert_allclose(tared.fx.to_numpy(), raw.fx.to_numpy() - bias["value"][0], atol=1e-9)
+    assert "| removed: mean over the still interval [1.0, 2.0] s | not removed |" in card
+    manifest, card, _ = convert("still = [1.0, 2.0]\n", "kept", "--no-tare")
+    assert manifest["sources"][0]["wrench"]["bias"] is None and "| not removed | not removed |" in card
+    # a still interval outside the bag, and a tool weight without kinematics, are refused
+    for extra, said in (("still = [30.0, 31.0]\n", "still = [30, 31] s holds 0 output frames"),
+                        ("tool_mass = 0.5\n", "tool_mass = 0.5 kg, but the mapping names no robot")):
+        path = tmp_path / "bad.toml"
+        path.write_text(mapping_file.read_text() + extra)
+        r = CliRunner().invoke(main, ["convert", str(ros2), "--mapping", str(path), "--name", "bad",
+                                      "--version", "0.1.0", "--out", str(tmp_path / "reg")])
+        assert r.exit_code == 1 and said in r.output and "Traceback" not in r.output, r.output

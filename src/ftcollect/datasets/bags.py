@@ -21,8 +21,10 @@ A mapping (TOML, or the same keys from flags) says where things are:
     recipe = "fsds"
     robot = "vs060"                        # known kinematics: classify(q), gravity compensation
     ik_class = 0                           # 0: label by classify(q) (known robots)
-    tool_mass = 0.0                        # kg, for gravity compensation (0: none)
+    tool_mass = 0.0                        # kg, for gravity compensation (0: none; needs robot)
     tool_com = [0.0, 0.0, 0.0]             # m, sensor frame
+    still = [0.5, 2.5]                     # s from the bag's start, arm still, tool free: the
+                                           #   wrench's mean there is the sensor's bias ([]: kept)
 
 The release records effort_quantity per config (manifest.json's effort): its i1..i6 columns
 hold that quantity, and a model trained on one refuses the other.
@@ -78,8 +80,15 @@ class TopicMapping:
     ik_class: int = 0
     tool_mass: float = 0.0
     tool_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # [t0, t1] s from the bag's first message: the arm still and nothing touching the tool;
+    # the wrench's mean there (less the tool's weight) is the sensor's bias, taken off every
+    # frame of the bag. () : the bias stays in
+    still: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.still and not (len(self.still) == 2 and 0 <= self.still[0] < self.still[1]):
+            raise MappingError(f"still = {list(self.still)}: give [t0, t1], seconds from the bag's first message "
+                               "with 0 <= t0 < t1, where the arm is still and nothing touches the tool")
         if not (np.isfinite(self.rate) and self.rate > 0):
             raise MappingError(f"rate = {self.rate!r}: the output clock's rate in Hz, above 0 (e.g. 100.0)")
         if not (np.isfinite(self.max_gap) and self.max_gap > 0):
@@ -137,6 +146,7 @@ class BagData:
     streams: dict[str, dict] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     joint_names: tuple[str, ...] = ()     # the bag's joints in the order of the columns q1..q6
+    start: float = 0.0                    # s, the bag's first stamp on the mapped topics
 
 
 def _stamp(msg, log_time: int, mode: str) -> float:
@@ -228,7 +238,8 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
         q, i_t, i = both[:, :6], q_t, both[:, 6:]
     scale = np.array([mapping.force_scale] * 3 + [mapping.torque_scale] * 3)
     w_t, w = clean_stream("wrench", np.array(ft_t), np.array(ft_v) * scale, dropped, repaired)
-    bag = BagData(path=p, segments=[], dropped=dropped, repaired=repaired, joint_names=tuple(names))
+    bag = BagData(path=p, segments=[], dropped=dropped, repaired=repaired, joint_names=tuple(names),
+                  start=float(min(min(js_t), min(ft_t), *(cur_t[:1] or [np.inf]))))
     bag.segments = _resample({"joint_states": (q_t, q), "current": (i_t, i), "wrench": (w_t, w)}, mapping, bag)
     return bag
 

@@ -50,10 +50,10 @@ import numpy as np
 import pyarrow as pa
 
 from ftcollect import __version__
-from ftcollect.datasets.bags import TopicMapping, clean_stream, read_bag
+from ftcollect.datasets.bags import BagData, TopicMapping, clean_stream, read_bag
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
-from ftcollect.errors import (EffortMismatchError, EmptyLogError, NoFramesError, RecoveryError, ReleaseError,
-                              TruncatedLogError)
+from ftcollect.errors import (EffortMismatchError, EmptyLogError, MappingError, NoFramesError, RecoveryError,
+                              ReleaseError, TruncatedLogError)
 from ftcollect.logfile import (ACTIVE_SUFFIX, EffortQuantity, LogData, describe_effort, effort_record,
                                is_ftcollect_log, log_effort, read_log)
 from ftcollect.logfile.format import EFFORT_KEY, EFFORT_UNITS
@@ -234,7 +234,13 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash"),
               "description": meta.get("description") or meta.get("robot", "vs060"),
               "tool": (meta.get("tool") or {}).get("name"),
-              "ft_bias": None if bias is None else [float(b) for b in bias]}
+              "ft_bias": None if bias is None else [float(b) for b in bias],
+              "wrench": {"tool_weight": None if tool.mass <= 0 else
+                         {"tool": tool.name, "mass_kg": float(tool.mass), "com_m": [float(c) for c in tool.com],
+                          "through": "the log's robot description (the sensor frame's orientation from q)"},
+                         "bias": None if bias is None else
+                         {"from": "mean over the still segment (events still_start/still_end)",
+                          "value": [float(b) for b in bias]}}}
     if salvaged is not None:
         source["salvaged"] = salvaged
     return Episode(eid, recipe, ik_class, table, moments(floats), source, dict(dropped), dict(repaired), period,
@@ -248,11 +254,22 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
     for message in bag.warnings:
         (warn or _warn_default)(message)
     stem = path.name.removesuffix(".bag").removesuffix(".mcap")
-    ik = _KINEMATICS.get(("vs060", None))
-    if mapping.robot == "vs060" and ik is None:
-        ik = _KINEMATICS[("vs060", None)] = ArmIK(RobotModel.load(SceneConfig(tool=None)), "ft_frame")
+    ik = _bag_kinematics(mapping)
     tool = ToolInfo(name=None, mass=mapping.tool_mass, com=np.asarray(mapping.tool_com, dtype=float),
                     tip=np.zeros(3))
+    if mapping.tool_mass > 0 and ik is None:
+        raise MappingError(f"tool_mass = {mapping.tool_mass:g} kg, but the mapping names no robot whose kinematics "
+                           "ftcollect knows (robot = \"vs060\"): the tool's weight cannot be taken off the "
+                           "wrench. Name the robot, or set tool_mass = 0 to keep the wrench as recorded")
+    weights = [tool.weight_wrench(ik.gravity_in_frame(seg.position)) if ik is not None and tool.mass > 0
+               else np.zeros((len(seg.time), 6)) for seg in bag.segments]
+    bias = _still_bias(bag, mapping, weights) if mapping.still and options.tare else None
+    record = {"tool_weight": None if ik is None or tool.mass <= 0 else
+              {"mass_kg": tool.mass, "com_m": [float(c) for c in tool.com],
+               "through": f"the kinematics of {mapping.robot} (the sensor frame's orientation from q)"},
+              "bias": None if bias is None else
+              {"from": "mean over the still interval", "still_s": [float(v) for v in mapping.still],
+               "value": [float(b) for b in bias]}}
     classes = load_ik_classes() if mapping.robot == "vs060" and mapping.ik_class == 0 else None
     # a rosbag2 directory: every file of it (metadata.yaml and its storage files)
     digest: str | dict[str, str] = sha256_of(path) if path.is_file() else {
@@ -261,9 +278,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
     for k, seg in enumerate(bag.segments):
         eid = f"{stem}_seg{k:03d}"
         qd, qdd = Differentiator(1.0 / mapping.rate, 6, options.derivative).batch(seg.position)
-        wrench = seg.wrench
-        if mapping.tool_mass > 0 and mapping.robot == "vs060" and ik is not None:
-            wrench = wrench - tool.weight_wrench(ik.gravity_in_frame(seg.position))
+        wrench = seg.wrench - weights[k] - (0.0 if bias is None else bias)
         ik_class = mapping.ik_class
         if classes is not None and ik is not None:
             labels = [classify(q, classes, ik) for q in seg.position[:: max(1, len(seg.position) // 20)]]
@@ -273,13 +288,39 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
                                        seg.position, qd, qdd, seg.current, wrench, None)
         source = {"file": path.name, "frames": len(seg.time), "episode": eid,
                   "segment": [float(seg.time[0]), float(seg.time[-1])], "streams": bag.streams,
-                  "joint_names": list(bag.joint_names)}
+                  "joint_names": list(bag.joint_names), "wrench": record}
         source["sha256" if isinstance(digest, str) else "files_sha256"] = digest
         dropped = dict(bag.dropped) if k == 0 else {}
         repaired = dict(bag.repaired) if k == 0 else {}
         out.append(Episode(eid, mapping.recipe, ik_class, table, moments(floats), source, dropped, repaired,
                            1.0 / mapping.rate, mapping.effort_quantity))
     return out
+
+
+def _bag_kinematics(mapping: TopicMapping) -> ArmIK | None:
+    """The kinematics of the robot a mapping names (robot = "vs060"), loaded once; None for
+    a robot ftcollect does not describe."""
+    if mapping.robot != "vs060":
+        return None
+    key = ("vs060", None)
+    if key not in _KINEMATICS:
+        _KINEMATICS[key] = ArmIK(RobotModel.load(SceneConfig(tool=None)), "ft_frame")
+    return _KINEMATICS[key]
+
+
+def _still_bias(bag: BagData, mapping: TopicMapping, weights: list[np.ndarray]) -> np.ndarray:
+    """The sensor's bias: the mean wrench (less the tool's weight) over the mapping's still
+    interval, seconds from the bag's first message; MappingError where it holds too few frames."""
+    t0, t1 = mapping.still
+    picked = [seg.wrench[m] - w[m] for seg, w in zip(bag.segments, weights)
+              for m in [(seg.time - bag.start >= t0) & (seg.time - bag.start <= t1)] if m.any()]
+    n = sum(len(x) for x in picked)
+    if n < 10:
+        spans = ", ".join(f"[{seg.time[0] - bag.start:.2f}, {seg.time[-1] - bag.start:.2f}]" for seg in bag.segments)
+        raise MappingError(f"still = [{t0:g}, {t1:g}] s holds {n} output frames of {bag.path.name} (its segments, s "
+                           f"from its first message: {spans or 'none'}); give an interval inside one, at least 10 "
+                           "frames long, where the arm is still and nothing touches the tool")
+    return np.concatenate(picked).mean(axis=0)
 
 
 def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float]) -> dict[str, str]:
@@ -307,7 +348,21 @@ def assign_splits(episode_ids: list[str], fractions: tuple[float, float, float])
     return out
 
 
-def _card(name: str, version: str, configs: dict[str, dict[str, int]], effort: dict[str, EffortQuantity]) -> str:
+def wrench_treatment(eps: list[Episode]) -> tuple[str, str]:
+    """(the sensor's bias, the tool's weight) as a config's episodes had them taken off the
+    F/T, from what each episode's source records (sources[].wrench)."""
+    def said(key: str, done: Callable[[dict], str]) -> str:
+        kinds = {done(e.source["wrench"][key]) if e.source.get("wrench", {}).get(key) else "not removed"
+                 for e in eps}
+        return kinds.pop() if len(kinds) == 1 else "differs by episode (manifest.json's sources[].wrench)"
+    bias = said("bias", lambda b: "removed: mean over the still interval " + str(b["still_s"]) + " s"
+                if "still_s" in b else "removed: mean over the still segment")
+    weight = said("tool_weight", lambda w: f"removed ({w['mass_kg']:g} kg)")
+    return bias, weight
+
+
+def _card(name: str, version: str, configs: dict[str, dict[str, int]], effort: dict[str, EffortQuantity],
+          by_config: dict[str, list[Episode]]) -> str:
     lines = ["---", f"pretty_name: {name}", "license: other", "task_categories:", "- robotics",
              "tags:", "- robotics", "- force-torque", "- sensorless-force-estimation", "- ftcollect",
              "size_categories:", f"- {_size_category(sum(sum(s.values()) for s in configs.values()))}",
@@ -324,16 +379,19 @@ def _card(name: str, version: str, configs: dict[str, dict[str, int]], effort: d
     lines.append("---")
     lines += ["", f"# {name} {version}", "",
               "Frames of joint states, joint efforts and wrist F/T readings from ftcollect, one row "
-              "per control period. Wrenches are in the F/T sensor frame with the tool's weight removed; "
-              "`true_*` is the simulator's ground truth (empty for real robots). Units: rad, rad/s, "
-              "rad/s^2, N, Nm. Splits hold whole episodes.", "",
+              "per control period. Wrenches are in the F/T sensor frame; the table says per config whether "
+              "the sensor's bias and the tool's weight were taken off them (manifest.json's "
+              "`sources[].wrench`: how, per source). `true_*` is the simulator's ground truth (empty for "
+              "real robots). Units: rad, rad/s, rad/s^2, N, Nm. Splits hold whole episodes.", "",
               "The columns i1..i6 hold the robot's joint effort: the motor current (A) for most arms, "
               "the joint torque (Nm) for those that report it; the table's effort column, and "
               "manifest.json's `effort`, say which for each config. A model trained on one cannot take "
               "the other.", "",
-              "| config | effort | " + " | ".join(SPLITS) + " |", "|---|---|" + "---|" * len(SPLITS)]
+              "| config | effort | F/T bias | tool weight | " + " | ".join(SPLITS) + " |",
+              "|---|---|---|---|" + "---|" * len(SPLITS)]
     for config, splits in sorted(configs.items()):
-        lines.append(f"| {config} | {describe_effort(effort[config])} | "
+        bias, weight = wrench_treatment(by_config[config])
+        lines.append(f"| {config} | {describe_effort(effort[config])} | {bias} | {weight} | "
                      + " | ".join(str(splits.get(s, 0)) for s in SPLITS) + " |")
     lines += ["", f"Frame format {FRAME_FORMAT_VERSION}; see manifest.json for sources and parameters.", ""]
     return "\n".join(lines)
@@ -613,9 +671,9 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
             "warnings": said,
             EFFORT_KEY: {config: effort_record(q) for config, q in effort.items()},
             "converter": {"split": list(options.split), "derivative": options.derivative.as_dict(),
-                          "gravity_compensation": "tool metadata of each log; for bags the mapping's tool",
-                          "bias_removal": "mean of the still segment (events still_start/still_end)"
-                          if options.tare else None,
+                          "gravity_compensation": "per source, sources[].wrench.tool_weight (null: not removed)",
+                          "bias_removal": "per source, sources[].wrench.bias (null: not removed)" if options.tare
+                          else None,
                           "salvage": "logs cut short: the frames of their complete chunks (see sources[].salvaged)",
                           "resampling": None if mapping is None else
                           {"rate": mapping.rate, "max_gap": mapping.max_gap, "stamps": mapping.stamps,
@@ -627,7 +685,7 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         plotting.result()
         plotter.shutdown()
         (tmp / "stats.json").write_text(json.dumps(stats, indent=2, sort_keys=True) + "\n")
-        (tmp / "README.md").write_text(_card(name, version, frames, effort))
+        (tmp / "README.md").write_text(_card(name, version, frames, effort, by_config))
         manifest["files"] = {str(f.relative_to(tmp)): sha256_of(f) for f in sorted(tmp.rglob("*")) if f.is_file()}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         os.rename(tmp, final)
