@@ -283,7 +283,7 @@ def test_a_duplicated_message_is_counted_once_and_a_bag_directory_is_hashed_file
 
 
 @pytest.mark.parametrize("line, said", [
-    ('rate = "100"', "rate = '100' (a string) must be a number"),
+    ('rate = "100"', "rate = '100': give the output clock's rate in Hz as a number (100.0), or \"native\""),
     ("rate = 0", "rate = 0.0: the output clock's rate in Hz, above 0"),
     ('joint_names = "shoulder_pan"', "joint_names = 'shoulder_pan' (a string) must be an array of strings"),
     ("tool_com = [0.0, 0.1]", "tool_com = [0.0, 0.1] (an array) must be an array of 3 numbers"),
@@ -398,3 +398,42 @@ def test_the_manifest_and_card_say_what_was_done_to_a_bags_wrench(bags, tmp_path
         r = CliRunner().invoke(main, ["convert", str(ros2), "--mapping", str(path), "--name", "bad",
                                       "--version", "0.1.0", "--out", str(tmp_path / "reg")])
         assert r.exit_code == 1 and said in r.output and "Traceback" not in r.output, r.output
+
+
+def test_rate_native_keeps_the_joint_states_own_clock_and_says_so(tmp_path):
+    """A ROS 1 bag of 125 Hz joint states and 1 kHz F/T: rate = "native" makes its frames
+    the joint-state stamps (q exactly as published), the F/T low-passed to 125 Hz and
+    interpolated onto them; the manifest and a model trained on it record the clock."""
+    bag = tmp_path / "ur_like.bag"
+    _write_vibrating(bag, ros1=True, js_rate=125.0, ft_rate=1000.0, seconds=12.0)
+    mapping = TopicMapping(joint_states="/robot/joints", joint_names=tuple(NAMES), current_scale=0.001,
+                           wrench="/ati/wrench", rate="native", ik_class=4)
+    data = read_bag(bag, mapping)
+    (seg,) = data.segments
+    assert abs(data.period - 1 / 125) < 1e-5
+    assert abs(np.median(np.diff(seg.time)) - 0.008) < 1e-5 and np.std(np.diff(seg.time)) > 1e-5   # the jitter kept
+    np.testing.assert_allclose(seg.position, q_of(seg.time), atol=1e-9)                  # as published
+    assert data.streams["joint_states"]["method"].startswith("as recorded")
+    assert data.streams["wrench"]["antialias"]["stopband_hz"] == pytest.approx(62.5, rel=1e-3)
+    inner = (seg.time > 0.5) & (seg.time < seg.time[-1] - 0.5)
+    # 120 Hz at 125 Hz lands at 5 Hz: filtered out; the 2 Hz signal kept
+    assert _amplitude(seg.time[inner], seg.wrench[inner, 0], 5.0) < 0.05
+    assert abs(_amplitude(seg.time[inner], seg.wrench[inner, 0], 2.0) - 3.0) < 0.015
+    with pytest.raises(MappingError, match="rate = 'fast': give the output clock's rate in Hz as a number"):
+        TopicMapping(rate="fast")
+    path = tmp_path / "native.toml"
+    path.write_text(MAPPING.replace("rate = 100.0", 'rate = "native"'))
+    bags = []
+    for k in range(3):                           # three bags: train, validation and test splits
+        bags.append(tmp_path / f"ur_like{k}.bag")
+        _write_vibrating(bags[-1], ros1=True, js_rate=125.0, ft_rate=1000.0, seconds=12.0)
+    r = CliRunner().invoke(main, ["convert", *map(str, bags), "--mapping", str(path), "--name", "n",
+                                  "--version", "0.1.0", "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 0, r.output
+    release = tmp_path / "reg" / "n" / "0.1.0"
+    assert json.loads((release / "manifest.json").read_text())["converter"]["resampling"]["rate"] == "native"
+    r = CliRunner().invoke(main, ["train", "--data", str(release), "--configs", "fsds_ik4", "--model", "mlp",
+                                  "--hidden", "16", "--epochs", "1", "--device", "cpu", "--out", str(tmp_path / "m")])
+    assert r.exit_code == 0, r.output
+    signals = json.loads((tmp_path / "m" / "checkpoint.json").read_text())["signals"]
+    assert signals["clock"] == "native: the joint states' own stamps" and abs(signals["period"] - 0.008) < 1e-5

@@ -16,7 +16,8 @@ A mapping (TOML, or the same keys from flags) says where things are:
     force_scale = 1.0                      # to N
     torque_scale = 1.0                     # to Nm
     stamps = "header"                      # "header" or "log"
-    rate = 100.0                           # Hz, the output clock
+    rate = 100.0                           # Hz, the output clock; "native": the joint states'
+                                           #   own stamps are the frames (the robot's own rate)
     max_gap = 0.1                          # s without a sample that splits the episode
     recipe = "fsds"
     robot = "vs060"                        # known kinematics: classify(q), gravity compensation
@@ -73,7 +74,7 @@ class TopicMapping:
     force_scale: float = 1.0
     torque_scale: float = 1.0
     stamps: str = "header"
-    rate: float = 100.0
+    rate: float | str = 100.0       # Hz of the output clock, or "native": the joint states' own stamps
     max_gap: float = 0.1
     recipe: str = "fsds"
     robot: str = ""               # "vs060": its kinematics label the IK class and remove the tool weight
@@ -89,7 +90,11 @@ class TopicMapping:
         if self.still and not (len(self.still) == 2 and 0 <= self.still[0] < self.still[1]):
             raise MappingError(f"still = {list(self.still)}: give [t0, t1], seconds from the bag's first message "
                                "with 0 <= t0 < t1, where the arm is still and nothing touches the tool")
-        if not (np.isfinite(self.rate) and self.rate > 0):
+        if isinstance(self.rate, str):
+            if self.rate != "native":
+                raise MappingError(f"rate = {self.rate!r}: give the output clock's rate in Hz as a number (100.0), "
+                                   "or \"native\" for the joint states' own clock")
+        elif not (np.isfinite(self.rate) and self.rate > 0):
             raise MappingError(f"rate = {self.rate!r}: the output clock's rate in Hz, above 0 (e.g. 100.0)")
         if not (np.isfinite(self.max_gap) and self.max_gap > 0):
             raise MappingError(f"max_gap = {self.max_gap!r}: the seconds without a sample that split an episode, "
@@ -147,6 +152,7 @@ class BagData:
     warnings: list[str] = field(default_factory=list)
     joint_names: tuple[str, ...] = ()     # the bag's joints in the order of the columns q1..q6
     start: float = 0.0                    # s, the bag's first stamp on the mapped topics
+    period: float = 0.01                  # s between output frames (native: the joint states' median)
 
 
 def _stamp(msg, log_time: int, mode: str) -> float:
@@ -306,18 +312,25 @@ def _resample(streams: dict[str, tuple[np.ndarray, np.ndarray]], mapping: TopicM
     for t, _ in series[1:]:
         other = _spans(t, mapping.max_gap)
         spans = [(max(a, c), min(b, d)) for a, b in spans for c, d in other if min(b, d) > max(a, c)]
-    rate = mapping.rate
+    native = mapping.rate == "native"
+    rate = native_rate(series[0][0]) if native else float(mapping.rate)
+    bag.period = 1.0 / rate if rate > 0 else 0.01
     for name, (t, _) in streams.items():
-        native = native_rate(t)
-        bag.streams[name] = {"native_hz": native, "output_hz": rate, "method": "linear interpolation"}
-        if 0 < native < rate * (1 - 1e-3):
-            bag.warnings.append(f"{bag.path.name}: {name} comes at {native:.4g} Hz, below the output's {rate:g} Hz: "
-                                "its frames between samples are interpolated, not measured (rate = \"native\" "
-                                "keeps the joint states' own clock)")
-    dt = 1.0 / rate
+        own = native_rate(t)
+        bag.streams[name] = {"native_hz": own, "output_hz": rate, "method": "linear interpolation"}
+        if native and name == "joint_states":
+            bag.streams[name]["method"] = "as recorded: its stamps are the frames"
+        elif 0 < own < rate * (1 - 1e-3):
+            bag.warnings.append(f"{bag.path.name}: {name} comes at {own:.4g} Hz, below the output's {rate:.4g} Hz: "
+                                "its frames between samples are interpolated, not measured"
+                                + ("" if native else " (rate = \"native\" keeps the joint states' own clock)"))
     segments = []
     for a, b in spans:
-        clock = a + np.arange(int(np.floor((b - a) / dt + 1e-9)) + 1) * dt
+        if native:                                   # the joint states' own stamps in the span
+            t_js = series[0][0]
+            clock = t_js[(t_js >= a) & (t_js <= b)]
+        else:
+            clock = a + np.arange(int(np.floor((b - a) * rate + 1e-9)) + 1) / rate
         if len(clock) < 2:
             bag.dropped["segment shorter than two output samples"] += 1
             continue
@@ -326,9 +339,11 @@ def _resample(streams: dict[str, tuple[np.ndarray, np.ndarray]], mapping: TopicM
             # the span's samples and one beyond each end (the edges are interpolated between them)
             lo, hi = max(int(np.searchsorted(t, a, "right")) - 1, 0), int(np.searchsorted(t, b, "left")) + 1
             ts, vs, filt = lowpass(t[lo:hi], v[lo:hi], rate)
-            if filt is not None:
+            if filt is not None and not (native and name == "joint_states"):
                 bag.streams[name].update(method="anti-aliasing low-pass, then linear interpolation",
                                          antialias=filt.as_dict())
+            elif native and name == "joint_states":
+                ts, vs = t[lo:hi], v[lo:hi]
             cols.append(np.column_stack([np.interp(clock, ts, vs[:, k]) for k in range(vs.shape[1])]))
         segments.append(Segment(time=clock, position=cols[0], current=cols[1], wrench=cols[2]))
     return segments

@@ -277,7 +277,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
     out = []
     for k, seg in enumerate(bag.segments):
         eid = f"{stem}_seg{k:03d}"
-        qd, qdd = Differentiator(1.0 / mapping.rate, 6, options.derivative).batch(seg.position)
+        qd, qdd = Differentiator(bag.period, 6, options.derivative).batch(seg.position)
         wrench = seg.wrench - weights[k] - (0.0 if bias is None else bias)
         ik_class = mapping.ik_class
         if classes is not None and ik is not None:
@@ -293,7 +293,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
         dropped = dict(bag.dropped) if k == 0 else {}
         repaired = dict(bag.repaired) if k == 0 else {}
         out.append(Episode(eid, mapping.recipe, ik_class, table, moments(floats), source, dropped, repaired,
-                           1.0 / mapping.rate, mapping.effort_quantity))
+                           bag.period, mapping.effort_quantity))
     return out
 
 

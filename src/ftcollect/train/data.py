@@ -317,9 +317,14 @@ def signal_settings(release: str | Path, frames: Frames) -> dict:
     what the current columns hold (effort_quantity: "current", motor current in A, or
     "torque", joint torque in Nm; effort: where they came from, in words)."""
     manifest = read_manifest(release)
+    resampling = (manifest.get("converter") or {}).get("resampling")
+    rate = resampling.get("rate") if isinstance(resampling, dict) else None
+    clock = ("the control period of the robot's logs" if rate is None else
+             "native: the joint states' own stamps" if rate == "native" else f"resampled to {rate:g} Hz")
     return {"period": frames.period if frames.period else 0.01,
             "derivative": (manifest.get("converter") or {}).get("derivative", {}),
-            "effort": effort_meaning(manifest, frames.effort), "effort_quantity": frames.effort}
+            "effort": effort_meaning(manifest, frames.effort), "effort_quantity": frames.effort,
+            "clock": clock}
 
 
 def concat(a: Frames, *more: Frames) -> Frames:
