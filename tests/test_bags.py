@@ -187,7 +187,7 @@ def test_an_empty_bag_says_so(tmp_path, bags):
 
 
 def _write_vibrating(path: Path, ros1: bool, js_rate: float, ft_rate: float, seconds: float = 8.0,
-                     duplicates: int = 0) -> None:
+                     duplicates: int = 0, topics: tuple[str, str] = ("/robot/joints", "/ati/wrench")) -> None:
     """Joint states at js_rate; F/T at ft_rate with fx = 3 sin(2π 2 t) + 5 sin(2π 120 t) N,
     fy a ramp, the rest constant; stamps with 50 µs of jitter; the first `duplicates` joint
     states written twice."""
@@ -198,8 +198,8 @@ def _write_vibrating(path: Path, ros1: bool, js_rate: float, ft_rate: float, sec
     ft_t = np.sort(np.arange(0.001, seconds, 1 / ft_rate) + rng.normal(0, 5e-5, int(np.ceil((seconds - 0.001) * ft_rate))))
     extra = {"seq": 0} if ros1 else {}
     with (Writer1(path) if ros1 else Writer2(path, version=9, storage_plugin=StoragePlugin.SQLITE3)) as w:
-        cj = w.add_connection("/robot/joints", "sensor_msgs/msg/JointState", typestore=ts)
-        cf = w.add_connection("/ati/wrench", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+        cj = w.add_connection(topics[0], "sensor_msgs/msg/JointState", typestore=ts)
+        cf = w.add_connection(topics[1], "geometry_msgs/msg/WrenchStamped", typestore=ts)
         for t, kind in sorted([(t, 0) for t in js_t] + [(t, 1) for t in ft_t]):
             hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
                 sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="", **extra)
@@ -437,3 +437,47 @@ def test_rate_native_keeps_the_joint_states_own_clock_and_says_so(tmp_path):
     assert r.exit_code == 0, r.output
     signals = json.loads((tmp_path / "m" / "checkpoint.json").read_text())["signals"]
     assert signals["clock"] == "native: the joint states' own stamps" and abs(signals["period"] - 0.008) < 1e-5
+
+
+def test_bags_of_two_labs_with_their_own_mappings_make_one_release_and_directories_are_searched(tmp_path):
+    """Lab A: ROS 2 (sqlite3) bags, /robot/joint_states at 250 Hz, /ati/ft_data at 500 Hz,
+    kept two directories deep; lab B: ROS 1 bags, /joint_states 125 Hz, /netft_data 1 kHz.
+    One convert with a mapping per input; a stray .db3 and other files are listed as left out."""
+    a, b = tmp_path / "lab_a", tmp_path / "lab_b"
+    for k in range(3):
+        _write_vibrating(a / "day1" / f"run{k}", ros1=False, js_rate=250.0, ft_rate=500.0, seconds=4.0,
+                         topics=("/robot/joint_states", "/ati/ft_data"))
+    b.mkdir()
+    for k in range(3):
+        _write_vibrating(b / f"take{k}.bag", ros1=True, js_rate=125.0, ft_rate=1000.0, seconds=4.0,
+                         topics=("/joint_states", "/netft_data"))
+    (a / "day1" / "notes.txt").write_text("calibrated")
+    (a / "orphan.db3").write_bytes(b"")
+    common = f'joint_names = {json.dumps(NAMES)}\ncurrent_scale = 0.001\nrate = 100.0\nik_class = 4\n'
+    (tmp_path / "a.toml").write_text(common + 'joint_states = "/robot/joint_states"\nwrench = "/ati/ft_data"\n')
+    (tmp_path / "b.toml").write_text(common + 'joint_states = "/joint_states"\nwrench = "/netft_data"\n')
+    r = CliRunner().invoke(main, ["convert", str(a), str(b), "--mapping", str(tmp_path / "a.toml"),
+                                  "--mapping", str(tmp_path / "b.toml"), "--name", "two", "--version", "0.1.0",
+                                  "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 0, r.output
+    assert "orphan.db3: a rosbag2 storage file without the bag's metadata.yaml" in r.output
+    assert "1 other file(s) under" in r.output and "1 .txt" in r.output
+    manifest = json.loads((tmp_path / "reg" / "two" / "0.1.0" / "manifest.json").read_text())
+    by_file = {s["file"]: s for s in manifest["sources"]}
+    assert set(by_file) == {"run0", "run1", "run2", "take0.bag", "take1.bag", "take2.bag"}
+    assert {by_file[f"run{k}"]["mapping"] for k in range(3)} == {0} and {by_file["take0.bag"]["mapping"]} == {1}
+    assert [m["wrench"] for m in manifest["converter"]["mappings"]] == ["/ati/ft_data", "/netft_data"]
+    assert by_file["run0"]["streams"]["wrench"]["native_hz"] == pytest.approx(500.0, rel=1e-2)
+    assert by_file["take0.bag"]["streams"]["wrench"]["native_hz"] == pytest.approx(1000.0, rel=1e-2)
+    assert any("left out:" in w for w in manifest["warnings"])
+    frames = pd.concat(pd.read_parquet(p) for p in (tmp_path / "reg" / "two" / "0.1.0").glob("data/*/*.parquet"))
+    start = {s["episode"]: s["segment"][0] for s in manifest["sources"]}
+    for episode, ep in frames.groupby("episode"):          # each lab's signals, on its own clock
+        t = ep.time.to_numpy() + start[episode]
+        np.testing.assert_allclose(ep[[f"q{j}" for j in range(1, 7)]].to_numpy(), q_of(t), atol=2e-4)
+        np.testing.assert_allclose(ep.fy.to_numpy(), t, atol=2e-3)
+    # three mappings for two inputs: refused, saying how to pair them
+    r = CliRunner().invoke(main, ["convert", str(a), str(b), *(x for m in ("a", "b", "a") for x in
+                                  ("--mapping", str(tmp_path / f"{m}.toml"))), "--name", "x", "--version", "0.1.0",
+                                  "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 2 and "3 --mapping for 2 inputs" in r.output

@@ -912,10 +912,11 @@ def recover_cmd(file: str, output: str | None) -> None:
               help="Butterworth cutoff (Hz) of the velocity and acceleration filters.")
 @click.option("--zero-phase", is_flag=True, help="Filter forward-backward (offline only) instead of causally.")
 @click.option("--no-tare", is_flag=True, help="Keep the F/T bias (no removal on the still segment).")
-@click.option("--mapping", "mapping_file", type=click.Path(exists=True, dir_okay=False), default=None,
-              help="TOML topic/field mapping for other robots' bags (see datasets/bags.py).")
+@click.option("--mapping", "mapping_files", type=click.Path(exists=True, dir_okay=False), multiple=True,
+              help="TOML topic/field mapping for other robots' bags (see datasets/bags.py): once for every bag, or "
+                   "once per input in the inputs' order (a.bag b/ --mapping a.toml --mapping b.toml).")
 def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str, split: str,
-                cutoff: float, zero_phase: bool, no_tare: bool, mapping_file: str | None) -> None:
+                cutoff: float, zero_phase: bool, no_tare: bool, mapping_files: tuple[str, ...]) -> None:
     """Convert ftcollect logs (files or directories) into a versioned Parquet release."""
     from ftcollect.datasets.release import ConvertOptions, convert
     from ftcollect.datasets.signals import DerivativeFilter
@@ -931,7 +932,10 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
                              tare=not no_tare)
     from ftcollect.datasets.bags import TopicMapping
 
-    mapping = TopicMapping.load(mapping_file) if mapping_file else None
+    if len(mapping_files) not in (0, 1, len(inputs)):
+        raise click.UsageError(f"{len(mapping_files)} --mapping for {len(inputs)} inputs: give one for every input, "
+                               "or one per input in the inputs' order")
+    mapping = [TopicMapping.load(m) for m in mapping_files] or None
     _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
         list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn)))
 

@@ -41,8 +41,8 @@ import os
 import re
 import shutil
 import warnings
-from collections import defaultdict
-from collections.abc import Callable
+from collections import Counter, defaultdict
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -424,26 +424,95 @@ def _size_category(n: int) -> str:
     return "10M<n<100M"
 
 
-def _inputs(inputs: list[str | Path]) -> tuple[list[Path], list[Path]]:
-    """(ftcollect logs, other bags) of the inputs: files, and directories of them."""
+BAG_SUFFIXES = (".bag", ".mcap")
+
+
+def _inputs(inputs: list[str | Path]) -> tuple[list[Path], list[tuple[Path, int]], list[str]]:
+    """(ftcollect logs, other bags each with the index of the input it was found under,
+    what was left out and why) of the inputs: files, and directories searched at any depth
+    (a directory holding metadata.yaml is a rosbag2 bag, not searched further)."""
     files: list[Path] = []
-    bags: list[Path] = []
-    for item in map(Path, inputs):
+    bags: list[tuple[Path, int]] = []
+    skipped: list[str] = []
+    for k, item in enumerate(map(Path, inputs)):
         if item.is_dir() and (item / "metadata.yaml").is_file():
-            bags.append(item)                                  # a rosbag2 directory
+            bags.append((item, k))                             # a rosbag2 directory
         elif item.is_dir():
-            found = sorted(item.glob("*.mcap")) + sorted(item.glob("*.mcap" + ACTIVE_SUFFIX)) \
-                + sorted(item.glob("*.bag"))
-            files += [f for f in found if is_ftcollect_log(f)]
-            bags += [f for f in found if not is_ftcollect_log(f)]
+            found_logs, found_bags, left = _search(item)
+            files += found_logs
+            bags += [(b, k) for b in found_bags]
+            skipped += left
         elif item.is_file():
-            (files if is_ftcollect_log(item) else bags).append(item)
+            if is_ftcollect_log(item):
+                files.append(item)
+            else:
+                bags.append((item, k))
         else:
             raise ReleaseError(f"input {item} does not exist")
     if not files and not bags:
         raise ReleaseError(f"no logs in {', '.join(map(str, inputs))}: convert takes NAME.mcap and NAME.mcap.active "
-                           "files, or directories holding them (other robots' bags with --mapping FILE)")
-    return files, bags
+                           "files, or directories holding them (other robots' bags with --mapping FILE)"
+                           + (f"; left out: {'; '.join(skipped)}" if skipped else ""))
+    return files, bags, skipped
+
+
+def _search(root: Path) -> tuple[list[Path], list[Path], list[str]]:
+    """Every log and bag under root at any depth, in path order, and what was left out."""
+    logs: list[Path] = []
+    bags: list[Path] = []
+    left: list[str] = []
+    others: Counter = Counter()
+    for here, dirs, names in os.walk(root):
+        d = Path(here)
+        dirs.sort()
+        if (d / "metadata.yaml").is_file() and d != root:
+            bags.append(d)                                    # a rosbag2 bag: its files are its own
+            dirs[:] = []
+            continue
+        for n in sorted(names):
+            f = d / n
+            if n.endswith(ACTIVE_SUFFIX) or n.endswith(".mcap"):
+                (logs if is_ftcollect_log(f) else bags).append(f)
+            elif n.endswith(".bag"):
+                bags.append(f)
+            elif n.endswith(".db3"):
+                left.append(f"{f}: a rosbag2 storage file without the bag's metadata.yaml beside it (rosbags needs "
+                            "the whole bag directory)")
+            else:
+                others[f.suffix or "(no suffix)"] += 1
+    if others:
+        left.append(f"{sum(others.values())} other file(s) under {root} that are neither logs nor bags ("
+                    + ", ".join(f"{n} {suffix}" for suffix, n in sorted(others.items())) + ")")
+    return logs, bags, left
+
+
+def _mappings(mapping: TopicMapping | Sequence[TopicMapping] | None, inputs: int) -> list[TopicMapping]:
+    """The mappings, one for every input or one per input (in the order given)."""
+    if mapping is None:
+        return []
+    if isinstance(mapping, TopicMapping):
+        return [mapping]
+    listed = list(mapping)
+    if len(listed) not in (1, inputs):
+        raise ReleaseError(f"{len(listed)} mappings for {inputs} inputs: give one --mapping for every input, or one "
+                           "per input in the order of the inputs (convert a.bag b/ --mapping a.toml --mapping "
+                           "b.toml)")
+    return listed
+
+
+def _plain_mapping(m: TopicMapping) -> dict:
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in m.__dict__.items()}
+
+
+def _resampling(mappings: list[TopicMapping]) -> dict | None:
+    if not mappings:
+        return None
+    rates = {m.rate for m in mappings}
+    return {"rate": rates.pop() if len(rates) == 1 else "per mapping (converter.mappings[].rate)",
+            "max_gap": [m.max_gap for m in mappings] if len(mappings) > 1 else mappings[0].max_gap,
+            "stamps": [m.stamps for m in mappings] if len(mappings) > 1 else mappings[0].stamps,
+            "method": "each stream faster than the rate low-passed (sources[].streams: its filter, cut-off and "
+                      "compensated delay), then linear interpolation"}
 
 
 def _clash(eid: str, paths: list[Path]) -> str:
@@ -557,10 +626,14 @@ def count_sentences(counts: dict[str, int]) -> list[str]:
 
 
 def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
-            options: ConvertOptions = ConvertOptions(), *, mapping: TopicMapping | None = None,
+            options: ConvertOptions = ConvertOptions(), *,
+            mapping: TopicMapping | Sequence[TopicMapping] | None = None,
             progress: ProgressCallback | None = None, warn: Warn | None = None) -> ReleaseSummary:
     """Convert ftcollect logs (files or directories of *.mcap and *.mcap.active) and, with a
     topic mapping, other robots' bags (rosbag2 directories, .mcap, ROS 1 .bag) into a release.
+    Directories are searched at any depth; what is left out is said. `mapping`: one for every
+    bag, or a sequence of one per input (the bags found under the n-th input read with the
+    n-th mapping).
 
     progress(done, total) is called as the inputs are read (total: their number); warn(text)
     once per log salvaged and per config of fewer than three episodes (default: a
@@ -569,10 +642,12 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
         raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
     if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
         raise ReleaseError(f"release name {name!r}: use letters, digits, '_', '-', '.'")
-    files, bags = _inputs(inputs)
-    if bags and mapping is None:
-        raise ReleaseError(f"{bags[0]} is not an ftcollect log: pass --mapping FILE (topics, joint names, "
+    files, found, skipped = _inputs(inputs)
+    mappings = _mappings(mapping, len(inputs))
+    if found and not mappings:
+        raise ReleaseError(f"{found[0][0]} is not an ftcollect log: pass --mapping FILE (topics, joint names, "
                            "units) to convert other robots' bags")
+    bags = [(bag, 0 if len(mappings) == 1 else k) for bag, k in found]
     by_id: dict[str, list[Path]] = defaultdict(list)
     for f in files:
         by_id[episode_id(f)].append(f)
@@ -587,6 +662,9 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     def note(message: str) -> None:
         said.append(message)
         (warn or _warn_default)(message)
+
+    for message in skipped:
+        note(f"left out: {message}")
 
     total = len(files) + len(bags)
     step = progress or (lambda done, total: None)
@@ -613,9 +691,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                 episodes.append(e)
             step(done, total)
     _check_duplicates(episodes, {episode_id(f): f for f in files})
-    for done, bag in enumerate(bags, len(files) + 1):
-        assert mapping is not None
-        episodes += episodes_from_bag(bag, mapping, options, note)
+    for done, (bag, k) in enumerate(bags, len(files) + 1):
+        for e in episodes_from_bag(bag, mappings[k], options, note):
+            e.source["mapping"] = k
+            episodes.append(e)
         step(done, total)
     if not episodes:
         raise ReleaseError(f"no episode to convert: every input was left out ({said[-1] if said else 'no frames'})")
@@ -675,12 +754,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                           "bias_removal": "per source, sources[].wrench.bias (null: not removed)" if options.tare
                           else None,
                           "salvage": "logs cut short: the frames of their complete chunks (see sources[].salvaged)",
-                          "resampling": None if mapping is None else
-                          {"rate": mapping.rate, "max_gap": mapping.max_gap, "stamps": mapping.stamps,
-                           "method": "each stream faster than the rate low-passed (sources[].streams: its filter, "
-                                     "cut-off and compensated delay), then linear interpolation"},
-                          "mapping": None if mapping is None else {k: (list(v) if isinstance(v, tuple) else v)
-                                                                   for k, v in mapping.__dict__.items()}},
+                          "resampling": _resampling(mappings),
+                          # the mappings the bags were read with (sources[].mapping: which)
+                          "mappings": [_plain_mapping(m) for m in mappings],
+                          "mapping": _plain_mapping(mappings[0]) if len(mappings) == 1 else None},
         }
         plotting.result()
         plotter.shutdown()
