@@ -137,6 +137,10 @@ def test_a_mapping_of_joint_torques_makes_a_release_of_joint_torques(bags, tmp_p
     assert manifest["effort"] == {"fsds_ik4": {"quantity": "torque", "unit": "Nm"}}
     assert manifest["converter"]["mapping"]["effort_quantity"] == "torque"
     assert "| fsds_ik4 | joint torque (Nm) |" in (release / "README.md").read_text()
+    import pyarrow.parquet as pq
+    for f in release.glob("data/fsds_ik4/*.parquet"):         # each file says it on its own too
+        meta = pq.read_schema(f).metadata
+        assert meta[b"ftcollect_effort"] == b"torque" and meta[b"ftcollect_effort_unit"] == b"Nm"
     frames = pd.concat(pd.read_parquet(p) for p in release.glob("data/fsds_ik4/*.parquet"))
     q = frames[[f"q{j}" for j in range(1, 7)]].to_numpy()
     np.testing.assert_allclose(frames[[f"i{j}" for j in range(1, 7)]].to_numpy(), q + 1, atol=2e-4)   # as scaled

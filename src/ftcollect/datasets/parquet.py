@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from ftcollect.logfile.format import EFFORT_UNITS
 from ftcollect.schemas.frames import FLOAT_COLUMNS, SCHEMA, TRUE_WRENCH
 
 ROW_GROUP = 100_000          # rows per row group
@@ -41,9 +42,14 @@ def episode_table(episode_id: str, recipe: str, ik_class: int, time: np.ndarray,
     return pa.table(cols, schema=SCHEMA), floats
 
 
-def write_split(tables: list[pa.Table], directory: Path, split: str) -> int:
-    """Write the episode tables of one split of a config, in order; returns the rows written."""
+def write_split(tables: list[pa.Table], directory: Path, split: str, effort: str | None = None) -> int:
+    """Write the episode tables of one split of a config, in order; returns the rows written.
+    `effort` (current or torque: what i1..i6 hold) goes into the file's schema metadata
+    (ftcollect_effort, ftcollect_effort_unit), so a file read on its own says it."""
     table = pa.concat_tables(tables)
+    if effort is not None:
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}), b"ftcollect_effort": effort,
+                                               b"ftcollect_effort_unit": EFFORT_UNITS[effort]})
     directory.mkdir(parents=True, exist_ok=True)
     pq.write_table(table, directory / f"{split}-00000-of-00001.parquet", compression="zstd", compression_level=1,
                    use_dictionary=["episode", "recipe"], row_group_size=ROW_GROUP)

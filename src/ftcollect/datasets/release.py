@@ -738,7 +738,8 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
                 chosen = sorted((e for e in eps if split_of[config][e.id] == split), key=lambda e: e.id)
                 if not chosen:
                     continue
-                frames[config][split] = write_split([e.table for e in chosen], tmp / "data" / config, split)
+                frames[config][split] = write_split([e.table for e in chosen], tmp / "data" / config, split,
+                                                    effort[config])
                 stats[config][split] = split_stats([e.moments for e in chosen])
                 counts[config][split] = len(chosen)
         manifest = {
