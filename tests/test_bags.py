@@ -485,3 +485,64 @@ def test_bags_of_two_labs_with_their_own_mappings_make_one_release_and_directori
                                   ("--mapping", str(tmp_path / f"{m}.toml"))), "--name", "x", "--version", "0.1.0",
                                   "--out", str(tmp_path / "reg")])
     assert r.exit_code == 2 and "3 --mapping for 2 inputs" in r.output
+
+
+def _write_changing(path: Path) -> None:
+    """A ROS 2 bag whose joint-state layout changes: some messages reorder the names, some
+    carry velocities, some another frame id; the F/T's frame id changes halfway."""
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        cj = w.add_connection("/robot/joints", "sensor_msgs/msg/JointState", typestore=ts)
+        cf = w.add_connection("/ati/wrench", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+        for k in range(600):
+            t = 0.005 * k + 0.001
+            stamp = T["builtin_interfaces/msg/Time"](sec=int(t), nanosec=int(round((t - int(t)) * 1e9)))
+            q = q_of(np.array([t]))[0]
+            order = ORDER if k % 7 != 3 else list(range(6))
+            msg = T["sensor_msgs/msg/JointState"](
+                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="base" if k % 11 != 5 else "other"),
+                name=[NAMES[j] for j in order], position=q[order],
+                velocity=np.full(6, 0.5) if k % 13 == 6 else np.zeros(0), effort=1000.0 * (q[order] + 1))
+            w.write(cj, int(t * 1e9), ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+            v3 = T["geometry_msgs/msg/Vector3"]
+            ft = T["geometry_msgs/msg/WrenchStamped"](
+                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id="ati" if k < 300 else "sensor"),
+                wrench=T["geometry_msgs/msg/Wrench"](force=v3(x=t, y=2 * t, z=-t), torque=v3(x=0.1, y=0.2, z=0.3)))
+            w.write(cf, int(t * 1e9), ts.serialize_cdr(ft, "geometry_msgs/msg/WrenchStamped"))
+
+
+def test_the_fast_decoder_gives_rosbags_values_bit_for_bit_and_falls_back_where_the_layout_changes(bags, tmp_path):
+    from rosbags.highlevel import AnyReader
+    from ftcollect.datasets.fastdecode import decode
+    from ftcollect.schemas import typestore
+
+    ros2, ros1, mapping_file = bags
+    sqlite = tmp_path / "sqlite_bag"
+    _write_vibrating(sqlite, ros1=False, js_rate=250.0, ft_rate=500.0, seconds=3.0)
+    changing = tmp_path / "changing_bag"
+    _write_changing(changing)
+    mapping = TopicMapping.load(mapping_file)
+    for bag in (ros2, ros1, sqlite, changing):
+        for stamps in ("header", "log"):
+            m = TopicMapping(**{**mapping.__dict__, "stamps": stamps})
+            fast, slow = read_bag(bag, m), read_bag(bag, m, fast=False)
+            assert fast.dropped == slow.dropped and fast.repaired == slow.repaired and len(fast.segments)
+            assert fast.joint_names == slow.joint_names
+            for a, b in zip(fast.segments, slow.segments, strict=True):
+                for field in ("time", "position", "current", "wrench"):
+                    assert np.array_equal(getattr(a, field), getattr(b, field)), (bag.name, stamps, field)
+    # the clean bags decode entirely on the fast path; the changing one falls back where it changes
+    for bag, fallbacks in ((ros2, (0, 0)), (ros1, (0, 0)), (changing, None)):
+        with AnyReader([bag], default_typestore=typestore()) as reader:
+            for conn in reader.connections:
+                raws = [raw for _, _, raw in reader.messages(connections=[conn])]
+                fixed = decode(raws, conn.msgtype, not reader.is2, reader.deserialize(raws[0], conn.msgtype))
+                assert fixed is not None
+                if fallbacks is not None:
+                    assert len(fixed.fallback) == 0 and len(fixed.rows) == len(raws)
+                elif conn.msgtype.endswith("JointState"):
+                    changed = [k for k in range(600) if k % 7 == 3 or k % 11 == 5 or k % 13 == 6]
+                    assert fixed.fallback.tolist() == changed
+                else:
+                    assert len(fixed.fallback) == 300                      # the second frame id

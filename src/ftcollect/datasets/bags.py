@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader
 
+from ftcollect.datasets.fastdecode import decode
 from ftcollect.datasets.resample import lowpass, native_rate
 from ftcollect.errors import MappingError, RobotDescriptionError
 from ftcollect.logfile.format import EFFORT_UNITS, EffortQuantity
@@ -181,8 +182,10 @@ def clean_stream(name: str, t: np.ndarray, v: np.ndarray, dropped: dict, repaire
     return t, v
 
 
-def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
-    """Read and resample one bag (rosbag2 directory, .mcap or ROS 1 .bag)."""
+def read_bag(path: str | Path, mapping: TopicMapping, *, fast: bool = True) -> BagData:
+    """Read and resample one bag (rosbag2 directory, .mcap or ROS 1 .bag). `fast`: the
+    fixed-layout topics decoded many messages at once (datasets/fastdecode.py), the same
+    values bit for bit; False: every message through rosbags' deserializer."""
     p = Path(path)
     dropped: Counter = Counter()
     repaired: Counter = Counter()
@@ -198,40 +201,32 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
                 raise MappingError(f"topic {need} not in {p.name}; topics: {', '.join(sorted(topics))}; "
                                    "pass the right one in the mapping (joint_states / wrench / current_topic)")
         _check_types(topics, mapping, p)
-        names = mapping.joint_names
-        js_t, js_q, js_i = [], [], []
-        cur_t, cur_v = [], []
-        ft_t, ft_v = [], []
         conns = [topics[mapping.joint_states], topics[mapping.wrench]]
         if mapping.current_topic:
             conns.append(topics[mapping.current_topic])
+        got: dict[str, tuple[list[int], list[bytes]]] = {c.topic: ([], []) for c in conns}
         for conn, log_time, raw in reader.messages(connections=conns):
-            msg: Any = reader.deserialize(raw, conn.msgtype)
-            t = _stamp(msg, log_time, mapping.stamps)
-            if conn.topic == mapping.joint_states:
-                msg_names = list(msg.name)
-                if not names:
-                    names = _published_order(tuple(msg_names), mapping)
-                try:
-                    idx = [msg_names.index(n) for n in names]
-                except ValueError as exc:
-                    raise MappingError(f"joint names {list(names)} do not match {msg_names} in "
-                                       f"{mapping.joint_states}; set joint_names in the mapping") from exc
-                js_t.append(t)
-                js_q.append(np.asarray(msg.position, dtype=float)[idx])
-                if not mapping.current_topic:
-                    effort = np.asarray(getattr(msg, mapping.current_field), dtype=float)
-                    js_i.append(effort[idx] if effort.size else np.full(len(idx), np.nan))
-            if mapping.current_topic and conn.topic == mapping.current_topic:
-                cur_t.append(t)
+            log_times, raws = got[conn.topic]
+            log_times.append(log_time)
+            raws.append(raw)
+        ros1 = not reader.is2
+        deserialize = reader.deserialize
+        js = got[mapping.joint_states]
+        names, js_t, js_q, js_i = _joint_states(js[0], js[1], topics[mapping.joint_states].msgtype, ros1, deserialize,
+                                                mapping, fast)
+        cur_t: list[float] = []
+        cur_v: list[np.ndarray] = []
+        if mapping.current_topic:
+            conn = topics[mapping.current_topic]
+            for log_time, raw in zip(*got[mapping.current_topic]):
+                msg: Any = deserialize(raw, conn.msgtype)
+                cur_t.append(_stamp(msg, log_time, mapping.stamps))
                 cur_v.append(np.asarray(getattr(msg, mapping.current_field), dtype=float))
-            if conn.topic == mapping.wrench:
-                w = msg.wrench
-                ft_t.append(t)
-                ft_v.append([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z])
+        ft = got[mapping.wrench]
+        ft_t, ft_v = _wrenches(ft[0], ft[1], topics[mapping.wrench].msgtype, ros1, deserialize, mapping, fast)
     finally:
         reader.close()
-    if not js_t or not ft_t:
+    if not len(js_t) or not len(ft_t):
         raise MappingError(f"{p.name} has no messages on {mapping.joint_states} or {mapping.wrench} (an empty bag)")
     if len(names) != 6:
         raise MappingError(f"{len(names)} joints in {mapping.joint_states}; the frame schema has 6")
@@ -245,7 +240,7 @@ def read_bag(path: str | Path, mapping: TopicMapping) -> BagData:
     scale = np.array([mapping.force_scale] * 3 + [mapping.torque_scale] * 3)
     w_t, w = clean_stream("wrench", np.array(ft_t), np.array(ft_v) * scale, dropped, repaired)
     bag = BagData(path=p, segments=[], dropped=dropped, repaired=repaired, joint_names=tuple(names),
-                  start=float(min(min(js_t), min(ft_t), *(cur_t[:1] or [np.inf]))))
+                  start=float(min(np.min(js_t), np.min(ft_t), *(cur_t[:1] or [np.inf]))))
     bag.segments = _resample({"joint_states": (q_t, q), "current": (i_t, i), "wrench": (w_t, w)}, mapping, bag)
     return bag
 
@@ -259,6 +254,72 @@ def robot_joint_names(robot: str) -> tuple[str, ...]:
         return tuple(RobotModel.load(SceneConfig(robot=robot, tool=None)).joint_names)
     except RobotDescriptionError:
         return ()
+
+
+def _joint_states(log_times: list[int], raws: list[bytes], msgtype: str, ros1: bool, deserialize: Any,
+                  mapping: TopicMapping, fast: bool
+                  ) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, np.ndarray]:
+    """(joint names in column order, stamps (n,), positions (n, 6), the current field (n, 6),
+    NaN where a message has none) of the joint-state messages, in their order."""
+    n = len(raws)
+    names = mapping.joint_names
+    t, q, cur = np.empty(n), np.empty((n, len(names) or 6)), np.empty((n, len(names) or 6))
+    todo: np.ndarray = np.arange(n)
+    if n and fast:
+        first = deserialize(raws[0], msgtype)
+        fixed = decode(raws, msgtype, ros1, first)
+        if fixed is not None and fixed.layout is not None and len(fixed.rows):
+            published = list(fixed.layout.names)
+            names = names or _published_order(tuple(published), mapping)
+            idx = _index(names, published, mapping)
+            t, q, cur = np.empty(n), np.empty((n, len(names))), np.empty((n, len(names)))
+            t[fixed.rows] = fixed.stamps() if mapping.stamps == "header" else \
+                np.asarray(log_times, dtype=np.int64)[fixed.rows] * 1e-9
+            q[fixed.rows] = fixed.arrays["position"][:, idx]
+            field_values = fixed.arrays[mapping.current_field]
+            cur[fixed.rows] = field_values[:, idx] if field_values.shape[1] else np.nan
+            todo = fixed.fallback
+    for k in todo:                             # rosbags, message by message
+        msg: Any = deserialize(raws[k], msgtype)
+        published = list(msg.name)
+        if not names:
+            names = _published_order(tuple(published), mapping)
+            t, q, cur = np.empty(n), np.empty((n, len(names))), np.empty((n, len(names)))
+        idx = _index(names, published, mapping)
+        t[k] = _stamp(msg, log_times[k], mapping.stamps)
+        q[k] = np.asarray(msg.position, dtype=float)[idx]
+        effort = np.asarray(getattr(msg, mapping.current_field), dtype=float)
+        cur[k] = effort[idx] if effort.size else np.nan
+    return tuple(names), t, q, cur
+
+
+def _index(names: tuple[str, ...], published: list[str], mapping: TopicMapping) -> list[int]:
+    try:
+        return [published.index(j) for j in names]
+    except ValueError as exc:
+        raise MappingError(f"joint names {list(names)} do not match {published} in {mapping.joint_states}; set "
+                           "joint_names in the mapping") from exc
+
+
+def _wrenches(log_times: list[int], raws: list[bytes], msgtype: str, ros1: bool, deserialize: Any,
+              mapping: TopicMapping, fast: bool) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps (n,), wrenches (n, 6)) of the F/T messages, in their order."""
+    n = len(raws)
+    t, w = np.empty(n), np.empty((n, 6))
+    todo: np.ndarray = np.arange(n)
+    if n and fast:
+        fixed = decode(raws, msgtype, ros1, deserialize(raws[0], msgtype))
+        if fixed is not None:
+            t[fixed.rows] = fixed.stamps() if mapping.stamps == "header" else \
+                np.asarray(log_times, dtype=np.int64)[fixed.rows] * 1e-9
+            w[fixed.rows] = fixed.arrays["wrench"]
+            todo = fixed.fallback
+    for k in todo:
+        msg: Any = deserialize(raws[k], msgtype)
+        x = msg.wrench
+        t[k] = _stamp(msg, log_times[k], mapping.stamps)
+        w[k] = [x.force.x, x.force.y, x.force.z, x.torque.x, x.torque.y, x.torque.z]
+    return t, w
 
 
 def _published_order(published: tuple[str, ...], mapping: TopicMapping) -> tuple[str, ...]:
