@@ -16,7 +16,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from ftcollect.cli import main
 from ftcollect.datasets.bags import MappingError, TopicMapping, read_bag
-from ftcollect.schemas.frames import SCHEMA
+from ftcollect.schemas.frames import SCHEMA, WRENCH as WRENCH_COLUMNS
 
 NAMES = ["shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3"]
 ORDER = [2, 0, 1, 5, 3, 4]                 # the bag's joint order differs from the mapping's
@@ -546,3 +546,104 @@ def test_the_fast_decoder_gives_rosbags_values_bit_for_bit_and_falls_back_where_
                     assert fixed.fallback.tolist() == changed
                 else:
                     assert len(fixed.fallback) == 300                      # the second frame id
+
+
+def _ur5_urdf() -> Path:
+    from importlib.metadata import PackageNotFoundError, files
+    try:
+        found = [f for f in files("example-robot-data") or [] if str(f).endswith("ur_description/urdf/ur5_robot.urdf")]
+    except PackageNotFoundError:
+        pytest.skip("example-robot-data (the dev extra) is not installed: it ships the UR5's URDF")
+    return Path(str(found[0].locate()))
+
+
+def test_another_arms_urdf_takes_the_tools_weight_off_and_places_the_sensor(tmp_path):
+    """A UR5 from its URDF (example-robot-data): joints published as joint_a1..a6 out of
+    order, F/T = bias + the weight of a 1.2 kg tool (computed here from the URDF's forward
+    kinematics) + a known push. With urdf, ft_frame, the tool and a still interval, the
+    release holds the push alone."""
+    import pinocchio as pin
+
+    urdf = _ur5_urdf()
+    model = pin.buildModelFromUrdf(str(urdf))
+    data, tool0 = model.createData(), model.getFrameId("tool0")
+    mass, com = 1.2, np.array([0.01, -0.02, 0.05])
+    bias = np.array([0.8, -1.1, 2.3, 0.05, -0.04, 0.02])
+    q0 = np.array([0.3, -1.2, 1.4, -1.6, -1.5, 0.2])
+    bag_names = [f"joint_a{k}" for k in range(1, 7)]
+
+    def q_at(t: float) -> np.ndarray:
+        ramp = np.clip((t - 1.2) / 1.0, 0.0, 1.0)
+        return q0 + ramp * 0.4 * np.sin(0.6 * t + np.arange(6))
+
+    def push(t: float) -> np.ndarray:
+        return np.array([2.0 * np.sin(0.7 * t), 0.0, 1.0, 0.0, 0.1 * np.cos(0.3 * t), 0.0]) * (t > 2.5)
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    T = ts.types
+    path = tmp_path / "ur5_bag"
+    order = [3, 0, 5, 1, 4, 2]
+    with Writer2(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        cj = w.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=ts)
+        cf = w.add_connection("/ft", "geometry_msgs/msg/WrenchStamped", typestore=ts)
+        events = [(k / 125, 0) for k in range(1, 125 * 8)] + [(k / 500, 1) for k in range(1, 500 * 8)]
+        for t, kind in sorted(events):
+            hdr = T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+                sec=int(t), nanosec=int(round((t - int(t)) * 1e9))), frame_id="")
+            q = q_at(t)
+            if kind == 0:
+                msg = T["sensor_msgs/msg/JointState"](header=hdr, name=[bag_names[j] for j in order],
+                                                      position=q[order], velocity=np.zeros(0), effort=q[order])
+                w.write(cj, int(t * 1e9), ts.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+            else:
+                pin.framesForwardKinematics(model, data, q)
+                g = data.oMf[tool0].rotation.T @ np.array([0.0, 0.0, -9.81])
+                weight = np.concatenate([mass * g, np.cross(com, mass * g)])
+                f = bias + weight + push(t)
+                v3 = T["geometry_msgs/msg/Vector3"]
+                msg = T["geometry_msgs/msg/WrenchStamped"](header=hdr, wrench=T["geometry_msgs/msg/Wrench"](
+                    force=v3(x=f[0], y=f[1], z=f[2]), torque=v3(x=f[3], y=f[4], z=f[5])))
+                w.write(cf, int(t * 1e9), ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
+    (tmp_path / "ur5.urdf").write_text(urdf.read_text())           # beside the mapping: a relative path
+    mapping = tmp_path / "ur5.toml"
+    mapping.write_text(f'joint_states = "/joint_states"\njoint_names = {json.dumps(bag_names)}\nwrench = "/ft"\n'
+                       'urdf = "ur5.urdf"\nft_frame = "tool0"\ntool_mass = 1.2\ntool_com = [0.01, -0.02, 0.05]\n'
+                       'still = [0.2, 1.0]\nrate = 100.0\nik_class = 1\nrecipe = "fsds"\n')
+    r = CliRunner().invoke(main, ["convert", str(path), "--mapping", str(mapping), "--name", "ur5", "--version",
+                                  "0.1.0", "--out", str(tmp_path / "reg")])
+    assert r.exit_code == 0, r.output
+    release = tmp_path / "reg" / "ur5" / "0.1.0"
+    frames = pd.concat(pd.read_parquet(p) for p in sorted(release.glob("data/fsds_ik1/*.parquet")))
+    manifest = json.loads((release / "manifest.json").read_text())
+    (source,) = manifest["sources"]
+    t = frames.time.to_numpy() + source["segment"][0]
+    want = np.array([push(x) for x in t])
+    wrench = frames[list(WRENCH_COLUMNS)].to_numpy()
+    inner = (t > 0.5) & (t < t[-1] - 0.5) & (np.abs(t - 2.5) > 0.1)      # the push's step is low-passed
+    # within 10 mN of the 11.8 N weight taken off (the joint states, at 125 Hz, are interpolated
+    # onto the 100 Hz frames; the F/T, at 500 Hz, low-passed to them)
+    np.testing.assert_allclose(wrench[inner], want[inner], atol=1e-2)
+    assert np.abs(np.array(source["wrench"]["bias"]["value"])).max() > 0.5       # there was one to take off
+    np.testing.assert_allclose(source["wrench"]["bias"]["value"], bias, atol=1e-6)
+    assert source["wrench"]["tool_weight"]["mass_kg"] == 1.2 and "ur5.urdf" in source["wrench"]["tool_weight"]["through"]
+    # joint a1 is the URDF's shoulder_pan and so on, by position (the ramp's kink, low-passed: 0.2 mrad)
+    np.testing.assert_allclose(frames[[f"q{j}" for j in range(1, 7)]].to_numpy(), np.array([q_at(x) for x in t]),
+                               atol=5e-4)
+    assert (release / "plots" / "tool_positions.png").stat().st_size > 5_000
+    card = (release / "README.md").read_text()
+    assert "| removed: mean over the still interval [0.2, 1.0] s | removed (1.2 kg) |" in card
+    # the kinematics the plots placed the sensor with are the UR5's: tool0 where the URDF puts it
+    from ftcollect.datasets.bags import TopicMapping, arm
+    ur5 = arm(TopicMapping.load(mapping))
+    pin.framesForwardKinematics(model, data, q0)
+    np.testing.assert_allclose(ur5.forward_batch(q0[None])[1][0], data.oMf[tool0].translation, atol=1e-12)
+    # bad URDF settings are one line each
+    for extra, said in (('urdf = "nowhere.urdf"\nft_frame = "tool0"\n', "no such file"),
+                        ('urdf = "ur5.urdf"\nft_frame = "flange"\n', "ft_frame = 'flange' is not a frame of ur5.urdf"),
+                        ('urdf = "ur5.urdf"\n', "needs ft_frame")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(f'joint_states = "/joint_states"\njoint_names = {json.dumps(bag_names)}\nwrench = "/ft"\n'
+                       + extra + "tool_mass = 1.0\n")
+        r = CliRunner().invoke(main, ["convert", str(path), "--mapping", str(bad), "--name", "b", "--version",
+                                      "0.1.0", "--out", str(tmp_path / "reg")])
+        assert r.exit_code == 1 and said in r.output and "Traceback" not in r.output, r.output

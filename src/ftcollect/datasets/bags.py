@@ -21,6 +21,8 @@ A mapping (TOML, or the same keys from flags) says where things are:
     max_gap = 0.1                          # s without a sample that splits the episode
     recipe = "fsds"
     robot = "vs060"                        # known kinematics: classify(q), gravity compensation
+    urdf = "ur5.urdf"                      # or another arm's URDF (relative to this file) ...
+    ft_frame = "tool0"                     #   ... and its frame the F/T measures in
     ik_class = 0                           # 0: label by classify(q) (known robots)
     tool_mass = 0.0                        # kg, for gravity compensation (0: none; needs robot)
     tool_com = [0.0, 0.0, 0.0]             # m, sensor frame
@@ -55,6 +57,7 @@ from ftcollect.errors import MappingError, RobotDescriptionError
 from ftcollect.logfile.format import EFFORT_UNITS, EffortQuantity
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
+from ftcollect.robots.urdf import UrdfArm, urdf_joints
 from ftcollect.schemas import typestore
 from ftcollect.tomlfile import from_table, read_toml
 
@@ -79,6 +82,10 @@ class TopicMapping:
     max_gap: float = 0.1
     recipe: str = "fsds"
     robot: str = ""               # "vs060": its kinematics label the IK class and remove the tool weight
+    # another arm's kinematics: its URDF (relative to the mapping file) and the frame of it the
+    # F/T measures in, for the tool's weight and the sensor's positions
+    urdf: str = ""
+    ft_frame: str = ""
     ik_class: int = 0
     tool_mass: float = 0.0
     tool_com: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -88,6 +95,11 @@ class TopicMapping:
     still: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.urdf and not self.ft_frame:
+            raise MappingError(f"urdf = {self.urdf!r} needs ft_frame = \"...\": the frame of the URDF the F/T "
+                               "sensor measures in (e.g. \"tool0\" where it sits on the flange)")
+        if self.urdf and self.robot:
+            raise MappingError(f"robot = {self.robot!r} and urdf = {self.urdf!r}: name the robot's kinematics once")
         if self.still and not (len(self.still) == 2 and 0 <= self.still[0] < self.still[1]):
             raise MappingError(f"still = {list(self.still)}: give [t0, t1], seconds from the bag's first message "
                                "with 0 <= t0 < t1, where the arm is still and nothing touches the tool")
@@ -113,7 +125,10 @@ class TopicMapping:
 
     @classmethod
     def load(cls, path: str | Path) -> TopicMapping:
-        return cls.from_dict(read_toml(path, MappingError, "mapping"), f"mapping {path}")
+        raw = read_toml(path, MappingError, "mapping")
+        if isinstance(raw.get("urdf"), str) and raw["urdf"] and not Path(raw["urdf"]).is_absolute():
+            raw["urdf"] = str((Path(path).parent / raw["urdf"]).resolve())     # beside the mapping file
+        return cls.from_dict(raw, f"mapping {path}")
 
     @classmethod
     def from_dict(cls, raw: dict, where: str = "mapping") -> TopicMapping:
@@ -322,10 +337,25 @@ def _wrenches(log_times: list[int], raws: list[bytes], msgtype: str, ros1: bool,
     return t, w
 
 
+_ARMS: dict[tuple, UrdfArm] = {}
+
+
+def arm(mapping: TopicMapping) -> UrdfArm:
+    """The URDF arm a mapping names (urdf, ft_frame), loaded once: its six joints those of
+    joint_names where they are the URDF's own names, else the URDF's six in its order (the
+    bag's joint_names then say which column is which, base to tool)."""
+    key = (mapping.urdf, mapping.ft_frame, mapping.joint_names)
+    if key not in _ARMS:
+        own = set(urdf_joints(mapping.urdf))
+        joints = mapping.joint_names if mapping.joint_names and set(mapping.joint_names) <= own else ()
+        _ARMS[key] = UrdfArm(mapping.urdf, mapping.ft_frame, joints)
+    return _ARMS[key]
+
+
 def _published_order(published: tuple[str, ...], mapping: TopicMapping) -> tuple[str, ...]:
     """The bag's joints as published, where the mapping allows it: they are the mapped
     robot's own names (put in its order), or joint_order = "as-published"."""
-    own = robot_joint_names(mapping.robot)
+    own = urdf_joints(mapping.urdf) if mapping.urdf else robot_joint_names(mapping.robot)
     if own and set(own) == set(published):
         return own
     if mapping.joint_order == "as-published":

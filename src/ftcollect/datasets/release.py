@@ -45,12 +45,13 @@ from collections import Counter, defaultdict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 
 from ftcollect import __version__
-from ftcollect.datasets.bags import BagData, TopicMapping, clean_stream, read_bag
+from ftcollect.datasets.bags import BagData, TopicMapping, arm, clean_stream, read_bag
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.errors import (EffortMismatchError, EmptyLogError, MappingError, NoFramesError, RecoveryError,
                               ReleaseError, TruncatedLogError)
@@ -63,6 +64,7 @@ from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
 from ftcollect.robots.scene import SceneConfig
 from ftcollect.robots.tool import ToolInfo
+from ftcollect.robots.urdf import UrdfArm
 from ftcollect.datasets.parquet import episode_table, moments, split_stats, write_split
 from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, Q, QD
 
@@ -92,6 +94,9 @@ class Episode:
     repaired: dict[str, int] = field(default_factory=dict)
     period: float = 0.01        # s between frames
     effort: EffortQuantity = "current"      # what its current columns hold (logfile/format.py)
+    # the robot's kinematics (forward_batch(q) -> the F/T frame's poses), for the coverage
+    # plots; None where the robot is not described
+    kinematics: Any = None
 
 
 @dataclass(frozen=True)
@@ -244,7 +249,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
     if salvaged is not None:
         source["salvaged"] = salvaged
     return Episode(eid, recipe, ik_class, table, moments(floats), source, dict(dropped), dict(repaired), period,
-                   effort)
+                   effort, ik)
 
 
 def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions, warn: Warn | None = None
@@ -259,14 +264,16 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
                     tip=np.zeros(3))
     if mapping.tool_mass > 0 and ik is None:
         raise MappingError(f"tool_mass = {mapping.tool_mass:g} kg, but the mapping names no robot whose kinematics "
-                           "ftcollect knows (robot = \"vs060\"): the tool's weight cannot be taken off the "
+                           "ftcollect knows (robot = \"vs060\", or urdf and ft_frame): the tool's weight cannot be "
+                           "taken off the "
                            "wrench. Name the robot, or set tool_mass = 0 to keep the wrench as recorded")
     weights = [tool.weight_wrench(ik.gravity_in_frame(seg.position)) if ik is not None and tool.mass > 0
                else np.zeros((len(seg.time), 6)) for seg in bag.segments]
     bias = _still_bias(bag, mapping, weights) if mapping.still and options.tare else None
     record = {"tool_weight": None if ik is None or tool.mass <= 0 else
               {"mass_kg": tool.mass, "com_m": [float(c) for c in tool.com],
-               "through": f"the kinematics of {mapping.robot} (the sensor frame's orientation from q)"},
+               "through": f"the kinematics of {mapping.robot or Path(mapping.urdf).name} (the sensor frame's "
+                          "orientation from q)"},
               "bias": None if bias is None else
               {"from": "mean over the still interval", "still_s": [float(v) for v in mapping.still],
                "value": [float(b) for b in bias]}}
@@ -280,7 +287,7 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
         qd, qdd = Differentiator(bag.period, 6, options.derivative).batch(seg.position)
         wrench = seg.wrench - weights[k] - (0.0 if bias is None else bias)
         ik_class = mapping.ik_class
-        if classes is not None and ik is not None:
+        if classes is not None and isinstance(ik, ArmIK):
             labels = [classify(q, classes, ik) for q in seg.position[:: max(1, len(seg.position) // 20)]]
             found = [c for c in labels if c is not None]
             ik_class = max(set(found), key=found.count) if found else 0
@@ -293,13 +300,15 @@ def episodes_from_bag(path: Path, mapping: TopicMapping, options: ConvertOptions
         dropped = dict(bag.dropped) if k == 0 else {}
         repaired = dict(bag.repaired) if k == 0 else {}
         out.append(Episode(eid, mapping.recipe, ik_class, table, moments(floats), source, dropped, repaired,
-                           bag.period, mapping.effort_quantity))
+                           bag.period, mapping.effort_quantity, ik))
     return out
 
 
-def _bag_kinematics(mapping: TopicMapping) -> ArmIK | None:
-    """The kinematics of the robot a mapping names (robot = "vs060"), loaded once; None for
-    a robot ftcollect does not describe."""
+def _bag_kinematics(mapping: TopicMapping) -> ArmIK | UrdfArm | None:
+    """The kinematics of the robot a mapping names (robot = "vs060", or urdf and ft_frame),
+    loaded once; None for a robot ftcollect does not describe."""
+    if mapping.urdf:
+        return arm(mapping)
     if mapping.robot != "vs060":
         return None
     key = ("vs060", None)
@@ -404,14 +413,15 @@ def _plots(root: Path, by_config: dict[str, list[Episode]]) -> None:
     out = root / "plots"
     out.mkdir(parents=True)
     positions = {}
-    ik = _KINEMATICS.get(("vs060", "sphere50")) or next(iter(_KINEMATICS.values()), None)
     for config, eps in sorted(by_config.items()):
         # every 4th frame: the histograms' shape, at a quarter of the cost
         qd = np.vstack([np.column_stack([e.table.column(c).to_numpy()[::4] for c in QD]) for e in eps])
         velocity_histograms(qd, config, out / f"{config}_velocity.png")
-        if ik is not None:
-            q = np.vstack([np.column_stack([e.table.column(c).to_numpy() for c in Q])[::10] for e in eps])
-            positions[config] = ik.forward_batch(q)[1]
+        # where the sensor went, each episode through its own robot's kinematics
+        placed = [e.kinematics.forward_batch(np.column_stack([e.table.column(c).to_numpy() for c in Q])[::10])[1]
+                  for e in eps if e.kinematics is not None]
+        if placed:
+            positions[config] = np.vstack(placed)
     if positions:
         tool_positions(positions, out / "tool_positions.png")
 
