@@ -25,6 +25,7 @@ demo: $(VENV)/.installed
 	$(BIN)/ftcollect info $(DEMO)/logs/fsds_ik1_s0_e0000.mcap
 	$(BIN)/ftcollect convert $(DEMO)/logs --name demo --version 0.1.0 --out $(DEMO)/registry
 	$(BIN)/ftcollect datasets verify $(DEMO)/registry/demo/0.1.0
+	$(BIN)/ftcollect export-release $(DEMO)/registry/demo/0.1.0 --format lerobot --out $(DEMO)/lerobot
 	$(BIN)/ftcollect train --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 --model mlp --hidden 256 \
 		--epochs 20 --batch-size 256 --seed 0 --out $(DEMO)/runs/mlp256
 	$(BIN)/ftcollect train --data $(DEMO)/registry/demo/0.1.0 --configs fsds_ik1 --model linear \

@@ -235,7 +235,7 @@ CASES = [
          setup=_copy("bag", "run")),
     Case("evaluate_on_another_frame_format",
          ("evaluate", "--model", "{d}/run", "--data", "{d}/sim", "--configs", "fsds_ik1", "--out", "{d}/eval"),
-         r"trained on frame format 1\.0\.0.*has format 2\.0\.0.*Train a model on that release",
+         r"trained on frame format 1\.1\.0.*has format 2\.0\.0.*Train a model on that release",
          setup=_then(_copy("sim", "run"), _edit_json("sim/manifest.json", lambda m: m.update(format_version="2.0.0")))),
     Case("finetune_on_another_frame_period",
          ("finetune", "--from", "{d}/run", "--data", "{d}/fast", "--configs", "fsds_ik1", "--out", "{d}/ft"),

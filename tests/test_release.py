@@ -17,7 +17,7 @@ from ftcollect.logfile import read_log
 from ftcollect.datasets.release import ReleaseError, assign_splits, convert
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
 from ftcollect.robots import RobotModel, SceneConfig
-from ftcollect.schemas.frames import CURRENT, QD, QDD, Q, TRUE_WRENCH, WRENCH
+from ftcollect.schemas.frames import CURRENT, QD, QDD, Q, Q_CMD, TRUE_WRENCH, WRENCH
 from ftcollect.sim.backend import sim_backend
 
 
@@ -56,6 +56,8 @@ def test_every_frame_is_accounted_for_with_its_logged_values(logs, release):
         np.testing.assert_array_equal(ep[list(Q)].to_numpy(), js[:, :6])
         np.testing.assert_array_equal(ep[list(CURRENT)].to_numpy(), js[:, 6:])
         np.testing.assert_array_equal(ep[list(TRUE_WRENCH)].to_numpy(), log.topics["/sim/external_wrench"].values)
+        # the setpoint of each frame's period, as sent
+        np.testing.assert_array_equal(ep[list(Q_CMD)].to_numpy(), log.topics["/joint_command"].values[:, :6])
         qd, qdd = Differentiator(0.01, 6, DerivativeFilter()).batch(js[:, :6])
         np.testing.assert_allclose(ep[list(QD)].to_numpy(), qd, atol=1e-12)
         np.testing.assert_allclose(ep[list(QDD)].to_numpy(), qdd, atol=1e-9)
@@ -246,6 +248,27 @@ def test_verify_list_and_publish(release, tmp_path):
     assert refused.exit_code != 0 and "does not verify" in refused.output
     assert not (tmp_path / "public2").exists()
 
+
+
+def test_a_release_of_frame_format_1_0_still_verifies_and_a_wrong_schema_does_not(release, tmp_path):
+    import hashlib
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    old = tmp_path / "old"
+    shutil.copytree(release, old)
+    manifest = json.loads((old / "manifest.json").read_text())
+    for f in sorted(old.glob("data/*/*.parquet")):               # as 1.0.0 wrote them: no q_cmd columns
+        pq.write_table(pq.read_table(f).drop_columns(list(Q_CMD)), f)
+        manifest["files"][str(f.relative_to(old))] = hashlib.sha256(f.read_bytes()).hexdigest()
+    manifest["format_version"] = "1.0.0"
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    assert "intact" in CliRunner().invoke(main, ["datasets", "verify", str(old)]).output
+    manifest["format_version"] = "1.1.0"                         # files of 1.0.0 under 1.1.0's name
+    (old / "manifest.json").write_text(json.dumps(manifest))
+    result = CliRunner().invoke(main, ["datasets", "verify", str(old)])
+    assert result.exit_code != 0 and "schema differs from frame format 1.1.0" in result.output
 
 def test_publishing_to_the_hub_fails_clearly_without_it(release, monkeypatch):
     from ftcollect.datasets.registry import publish

@@ -117,7 +117,7 @@ def test_a_release_with_another_input_schema_is_refused(mlp_run, release, tmp_pa
     result = CliRunner().invoke(main, ["evaluate", "--model", str(mlp_run), "--data", str(other),
                                        "--configs", "fsds_ik1", "--out", str(tmp_path / "eval")])
     assert result.exit_code == 1
-    assert "trained on frame format 1.0.0" in result.output and "Train a model on that release" in result.output
+    assert "trained on frame format 1.1.0" in result.output and "Train a model on that release" in result.output
     with pytest.raises(CheckpointError):
         load_run(mlp_run).check_release(other)
     # a compatible release (same format, another version) evaluates

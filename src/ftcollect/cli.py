@@ -1037,6 +1037,28 @@ def datasets_verify(release: str) -> None:
     click.echo(f"{release}: intact")
 
 
+@main.command("export-release")
+@click.argument("release", type=click.Path(exists=True, file_okay=False))
+@click.option("--format", "fmt", type=click.Choice(["lerobot"]), required=True,
+              help="lerobot: a LeRobotDataset (codebase v3.0): meta/info.json, stats.json, tasks.parquet, "
+                   "episodes/, data/chunk-000/file-000.parquet.")
+@click.option("--out", required=True, type=click.Path(), help="Directory to write (must not exist, or be empty).")
+@click.option("--configs", default=None, help="Comma-separated configs to export (default: all of one rate).")
+@click.option("--robot-type", default=None, help="info.json's robot_type (default: the robot the sources name).")
+@click.option("--no-verify", is_flag=True, help="Read the release's files without checking their sha256.")
+def export_release_cmd(release: str, fmt: str, out: str, configs: str | None, robot_type: str | None,
+                       no_verify: bool) -> None:
+    """A release in another dataset format, for other tools' users."""
+    from ftcollect.datasets.lerobot import export_lerobot
+
+    chosen = tuple(c.strip() for c in configs.split(",") if c.strip()) if configs else None
+    r = export_lerobot(release, out, configs=chosen, robot_type=robot_type, verify=not no_verify)
+    for note in r.notes:
+        click.echo(f"note: {note}")
+    click.echo(f"wrote {r.path}: LeRobotDataset v3.0, {_n(r.episodes, 'episode')}, {_n(r.frames, 'frame')} at "
+               f"{r.fps} fps, {_n(len(r.tasks), 'task')}, {_n(r.data_files, 'data file')}; features "
+               + ", ".join(f for f in r.features if "." in f or f == "action"))
+
 
 def _torch():
     try:

@@ -15,15 +15,17 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ftcollect.logfile.format import EFFORT_UNITS
-from ftcollect.schemas.frames import FLOAT_COLUMNS, SCHEMA, TRUE_WRENCH
+from ftcollect.schemas.frames import FLOAT_COLUMNS, Q_CMD, SCHEMA, TRUE_WRENCH
 
 ROW_GROUP = 100_000          # rows per row group
 
 
 def episode_table(episode_id: str, recipe: str, ik_class: int, time: np.ndarray, q: np.ndarray,
                    qd: np.ndarray, qdd: np.ndarray, current: np.ndarray, wrench: np.ndarray,
-                   true_w: np.ndarray | None) -> tuple[pa.Table, np.ndarray]:
-    """The frame table of one episode (schemas/frames.py) and its float columns as (n, k)."""
+                   true_w: np.ndarray | None, command: np.ndarray | None = None) -> tuple[pa.Table, np.ndarray]:
+    """The frame table of one episode (schemas/frames.py) and its float columns as (n, k).
+    `true_w` (the simulator's truth) and `command` (the joint position setpoints) are None
+    where the source has none: their columns are null."""
     n = len(time)
     cols: dict[str, object] = {
         "episode": pa.array([episode_id] * n, pa.string()),
@@ -33,12 +35,15 @@ def episode_table(episode_id: str, recipe: str, ik_class: int, time: np.ndarray,
         "ik_class": pa.array(np.full(n, ik_class, dtype=np.int16)),
     }
     floats = np.empty((n, len(FLOAT_COLUMNS)))
-    for k, values in enumerate((q, qd, qdd, current, wrench, true_w if true_w is not None else np.full((n, 6), np.nan))):
+    absent = np.full((n, 6), np.nan)
+    blocks = (q, qd, qdd, current, wrench, true_w if true_w is not None else absent,
+              command if command is not None else absent)
+    for k, values in enumerate(blocks):
         floats[:, 6 * k: 6 * k + 6] = values
     columns = np.asfortranarray(floats)                    # one contiguous column each
+    null = set(TRUE_WRENCH if true_w is None else ()) | set(Q_CMD if command is None else ())
     for k, c in enumerate(FLOAT_COLUMNS):
-        cols[c] = pa.array(columns[:, k]) if true_w is not None or c not in TRUE_WRENCH \
-            else pa.nulls(n, pa.float64())
+        cols[c] = pa.nulls(n, pa.float64()) if c in null else pa.array(columns[:, k])
     return pa.table(cols, schema=SCHEMA), floats
 
 

@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 
 from ftcollect.datasets.release import SPLITS, sha256_of
 from ftcollect.errors import ReleaseError
-from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, SCHEMA
+from ftcollect.schemas.frames import SCHEMAS
 
 
 @dataclass(frozen=True)
@@ -95,8 +95,9 @@ def verify(release: str | Path) -> list[str]:
     root = Path(release)
     m = read_manifest(root)
     problems = []
-    if m.get("format_version") != FRAME_FORMAT_VERSION:
-        problems.append(f"frame format {m.get('format_version')} (this ftcollect reads {FRAME_FORMAT_VERSION})")
+    schema = SCHEMAS.get(str(m.get("format_version")))
+    if schema is None:
+        problems.append(f"frame format {m.get('format_version')} (this ftcollect reads {', '.join(SCHEMAS)})")
     for rel, digest in sorted(m.get("files", {}).items()):
         f = root / rel
         if not f.is_file():
@@ -117,8 +118,8 @@ def verify(release: str | Path) -> list[str]:
             except (pa.ArrowInvalid, OSError) as exc:
                 problems.append(f"{f.relative_to(root)}: not readable as Parquet ({exc})")
                 continue
-            if not meta.schema_arrow.equals(SCHEMA, check_metadata=False):
-                problems.append(f"{f.relative_to(root)}: schema differs from frame format {FRAME_FORMAT_VERSION}")
+            if schema is not None and not meta.schema_arrow.equals(schema, check_metadata=False):
+                problems.append(f"{f.relative_to(root)}: schema differs from frame format {m.get('format_version')}")
             if meta.metadata.num_rows != n:
                 problems.append(f"{f.relative_to(root)}: {meta.metadata.num_rows} rows, manifest says {n}")
     return problems

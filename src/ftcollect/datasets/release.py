@@ -203,7 +203,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
     js = log.topics["/joint_states"]
     t, jv = clean_stream("joint_states", js.time, js.values, dropped, repaired)
     streams = {}
-    for topic in ("/ft_sensor/wrench", "/sim/external_wrench"):
+    for topic in ("/ft_sensor/wrench", "/sim/external_wrench", "/joint_command"):
         data = log.topics.get(topic)
         if data is None:
             continue
@@ -215,6 +215,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
     q, current = jv[:, :6], jv[:, 6:12]
     wrench_raw = streams["/ft_sensor/wrench"]
     true_w = streams.get("/sim/external_wrench")
+    command = streams["/joint_command"][:, :6] if "/joint_command" in streams else None
     period = float(meta.get("control_period", np.median(np.diff(t)) / 1e9))
     qd, qdd = Differentiator(period, 6, options.derivative).batch(q)
     ik, tool = _model_for(log, cache)
@@ -234,7 +235,7 @@ def episode_from_log(path: Path, options: ConvertOptions, cache: dict, warn: War
     recipe = str(meta.get("recipe", "unknown"))
     ik_class = int(meta.get("ik_class", 0))
     table, floats = episode_table(eid, recipe, ik_class, (t - t[0]) / 1e9 if len(t) else t * 1.0,
-                                   q, qd, qdd, current, wrench, true_w)
+                                   q, qd, qdd, current, wrench, true_w, command)
     source = {"file": path.name, "frames": len(t), "episode": eid,
               "log_schema_version": meta.get("log_schema_version"), "model_hash": meta.get("model_hash"),
               "description": meta.get("description") or meta.get("robot", "vs060"),
@@ -391,7 +392,8 @@ def _card(name: str, version: str, configs: dict[str, dict[str, int]], effort: d
               "per control period. Wrenches are in the F/T sensor frame; the table says per config whether "
               "the sensor's bias and the tool's weight were taken off them (manifest.json's "
               "`sources[].wrench`: how, per source). `true_*` is the simulator's ground truth (empty for "
-              "real robots). Units: rad, rad/s, rad/s^2, N, Nm. Splits hold whole episodes.", "",
+              "real robots); `q_cmd1..q_cmd6` the joint position setpoints sent to the robot (empty where the "
+              "source has none, as other robots' bags). Units: rad, rad/s, rad/s^2, N, Nm. Splits hold whole episodes.", "",
               "The columns i1..i6 hold the robot's joint effort: the motor current (A) for most arms, "
               "the joint torque (Nm) for those that report it; the table's effort column, and "
               "manifest.json's `effort`, say which for each config. A model trained on one cannot take "
