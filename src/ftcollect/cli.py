@@ -253,8 +253,46 @@ def _recipe_options(tool: str, out: str | None = "logs", seed: int = 0):
                      help="Real arm: run the control loop in SCHED_FIFO at this priority (Linux; 50 as ros2_control's "
                           "controller manager), so that other processes cannot delay its cycles; 0: the normal "
                           "scheduler."),
+        click.option("--live", default=None, is_flag=False, flag_value="127.0.0.1:8765", metavar="[HOST:PORT]",
+                     help="Stream what is recorded to the Foxglove app as it happens (a Foxglove WebSocket server; "
+                          "needs ftcollect[live]): --live alone serves 127.0.0.1:8765, --live 0.0.0.0:8765 other "
+                          "machines too. Frames are dropped for the viewer, never for the log."),
         _realism_options,
     )
+
+
+_live_server: Any = None        # the --live server of this command, while it runs
+
+
+def _live(address: str | None, name: str) -> Any:
+    """A context in which this process's logs stream to a live viewer at `address` (--live),
+    or nothing (no address, or a server already running for this command)."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def serving():
+        global _live_server
+        if address is None or _live_server is not None:
+            yield
+            return
+        from ftcollect.live.server import LiveServer, parse_address
+        from ftcollect.logfile import tap
+
+        host, port = parse_address(address)
+        with LiveServer(host, port) as server:
+            _live_server = server
+            click.echo(f"{name}: live on {server.url}: in the Foxglove app, Open connection > Foxglove WebSocket, "
+                       "and the layout layouts/ftcollect.json")
+            viewer = server.tap()
+            tap.install(viewer)
+            try:
+                yield
+            finally:
+                tap.install(None)
+                _live_server = None
+        click.echo(f"{name}: live view sent {server.sent} frames" +
+                   (f" ({viewer.dropped} dropped for the viewer: its queue was full)" if viewer.dropped else ""))
+    return serving()
 
 
 def _frames(duration: str | None, frames: int | None, episode_s: str, control_rate: float | None
@@ -323,6 +361,12 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
 
 def _run_recipe(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, rehearse: str = "first",
                 episodes: int | None = None, **options: Any) -> None:
+    with _live(common.get("live"), name):
+        _run_recipe_live(name, config_type, collect, common, rehearse=rehearse, episodes=episodes, **options)
+
+
+def _run_recipe_live(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, rehearse: str = "first",
+                     episodes: int | None = None, **options: Any) -> None:
     """A recipe's config from the options every recipe takes (`common`) and its own, run on
     the simulator or a real arm with a progress bar, and what it did printed. A real arm's
     run is rehearsed on the simulator first (same config, same seed) and does not start when
@@ -392,6 +436,21 @@ def _realtime(name: str, priority: int) -> None:
         click.echo(f"{name}: scheduling {set_priority(priority)}")
     except RealtimeError as exc:
         click.echo(f"warning: {exc}; running under the normal scheduler", err=True)
+        return
+    if _live_server is not None:
+        _normal_scheduler(name, _live_server)
+
+
+def _normal_scheduler(name: str, server: Any) -> None:
+    """A live viewer's threads under the normal scheduler: it never competes with a real-time loop."""
+    import os
+
+    for tid in server.thread_ids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except (ProcessLookupError, PermissionError, AttributeError):
+            continue
+    click.echo(f"{name}: the live view's {len(server.thread_ids)} threads stay under the normal scheduler")
 
 
 def _description(given: str | None, arm: str | None) -> str:
@@ -599,6 +658,12 @@ def _sensor_noise(ctx: click.Context, param: click.Parameter, value: str | None)
 
 def _run_experiment(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, sensor_run: bool,
                     episodes: int | None = None, **options: Any) -> None:
+    with _live(common.get("live"), f"experiment {name}"):
+        _run_experiment_live(name, config_type, collect, common, sensor_run=sensor_run, episodes=episodes, **options)
+
+
+def _run_experiment_live(name: str, config_type: Any, collect: Any, common: dict[str, Any], *, sensor_run: bool,
+                         episodes: int | None = None, **options: Any) -> None:
     """Each run of an experiment (every estimator over every frame; the loop closed on the
     sensor, then on each estimator in turn) through the recipes' runner (_run_recipe: the
     simulator, or a real arm after one rehearsal of the experiment's motions), then its
@@ -766,11 +831,14 @@ def experiment_report(directory: str, experiment: str) -> None:
 @click.option("--rt-priority", type=click.IntRange(0, 99), default=0, show_default=True,
               help="Run the emulated controller in SCHED_FIFO at this priority (Linux), as a real controller has a "
                    "real-time CPU of its own; 0: the normal scheduler.")
+@click.option("--live", default=None, is_flag=False, flag_value="127.0.0.1:8765", metavar="[HOST:PORT]",
+              help="Show the simulated arm in the Foxglove app as it is served (a Foxglove WebSocket server; needs "
+                   "ftcollect[live]): --live alone serves 127.0.0.1:8765.")
 @_realism_options
 def serve_sim(protocols: tuple[str, ...], ros2_rate: float, host: str, port: int, bcap_port: int,
               netft_http_port: int, rate: float | None, hands: str | None, command_timeout: float | None, ik_class: int | None,
               classes_file: str | None, tool: str, description: str, seconds: float | None, seed: int,
-              rt_priority: int, realism: str, warmup: str, variant: int) -> None:
+              rt_priority: int, live: str | None, realism: str, warmup: str, variant: int) -> None:
     """Serve a simulated arm (the VS060 unless --description says another) and its F/T sensor over
     the real hardware's own protocols, in
     real time, so that ftcollect's drivers (or the vendors' tools) run against it: the arm
@@ -849,6 +917,18 @@ def serve_sim(protocols: tuple[str, ...], ros2_rate: float, host: str, port: int
 
             server = stack.enter_context(FT300Emulator(source.wrench, rate=rate or 100.0))
             lines.append(f"the F/T sensor as a Robotiq FT 300 on serial port {server.port} (--ft robotiq://{server.port})")
+        if live is not None:
+            from ftcollect.live.server import LiveServer, parse_address
+
+            viewer = stack.enter_context(LiveServer(*parse_address(live)))
+            if rt_priority:
+                _normal_scheduler("serve-sim", viewer)
+            model = source.model
+            viewer.watch(source, {"recipe": "serve-sim", "description": model.scene.robot,
+                                  "robot": model.params.name, "protocols": chosen, "seed": seed,
+                                  "tool": {"name": model.tool.name, "mass": model.tool.mass,
+                                           "com": model.tool.com.tolist(), "tip": model.tool.tip.tolist()}})
+            lines.append(f"the simulated arm, live, to the Foxglove app on {viewer.url}")
         from ftcollect.hardware.realtime import freeze_heap
 
         freeze_heap()          # the controller's clock is not held by a full collection (hardware/realtime.py)

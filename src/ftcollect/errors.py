@@ -210,3 +210,7 @@ class EstimatorError(FtcollectError):
 
 class ExperimentError(FtcollectError):
     """An experiment cannot run as asked, or its outputs cannot be read."""
+
+
+class LiveError(FtcollectError):
+    """The live viewer's server cannot start as asked (--live)."""

@@ -21,6 +21,7 @@ from ftcollect.collect.tick_loop import TickLoop, stamp_ns
 from ftcollect.control.safety import SafetyMonitor
 from ftcollect.errors import HardwareFault, IKError, Interrupted, PlanningError, RecipeError
 from ftcollect.logfile import LogWriter, effort_record
+from ftcollect.logfile import tap as live_tap
 from ftcollect.planners import (ArmIK, CollisionChecker, IKClass, JointLimits, JointPlanner, PoseSampler, get_class,
                                load_ik_classes)
 from ftcollect.robot import Backend, Described, GroundTruth, Robot, Simulated, effort_quantity_of
@@ -184,6 +185,7 @@ class Episode:
                                  with_reference=self.reference_frame is not None,
                                  reference_frame=self.reference_frame or "task")
             self.log.__enter__()
+            live_tap.scene(self.model.xml)          # a live viewer draws this scene (--live)
         except BaseException:
             self.robot.__exit__(None, None, None)
             raise

@@ -22,6 +22,7 @@ from ftcollect.collect import interrupt, tick_loop
 from ftcollect.collect.config import RecipeConfig
 from ftcollect.collect.episode import EpisodeResult, EpisodeSpec, episode_specs, log_path
 from ftcollect.errors import LogError
+from ftcollect.logfile import tap as live_tap
 from ftcollect.robot import Backend
 
 C = TypeVar("C", bound=RecipeConfig)
@@ -111,7 +112,8 @@ def _run_pool(jobs: list, workers: int, counter: Any, results: list[EpisodeResul
     exit, and the first error is raised. Results are taken as they finish, not in order, so
     that an episode's error stops the others at once rather than after the episodes before
     it have ended (while the freed workers begin more)."""
-    pool = _pool_context().Pool(workers, initializer=_init_worker, initargs=(counter,))
+    # the live viewer's tap (logfile/tap.py), handed on where the workers would not inherit it
+    pool = _pool_context().Pool(workers, initializer=_init_worker, initargs=(counter, live_tap.current()))
     processes = list(getattr(pool, "_pool", ()))        # the pool's workers (they are never replaced here)
 
     def abort() -> None:                                # a second signal: kill them now
@@ -173,9 +175,10 @@ class _Poller:
             self._thread.join()
 
 
-def _init_worker(counter: Any) -> None:
+def _init_worker(counter: Any, tap: live_tap.Tap | None = None) -> None:
     interrupt.install(escalate=False)
     tick_loop.recorded = counter
+    live_tap.install(tap)
 
 
 def _run_job(job: tuple[RunEpisode, RecipeConfig, EpisodeSpec, Path, Backend]) -> EpisodeResult | None:

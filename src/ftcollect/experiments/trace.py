@@ -26,9 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ftcollect.collect.tick_loop import stamp_ns
 from ftcollect.control.wrench import FTWrenchSource
 from ftcollect.errors import ExperimentError
 from ftcollect.estimators import EstimatorWrenchSource
+from ftcollect.logfile import tap as live_tap
 from ftcollect.robot import GroundTruth, Robot, RobotState
 from ftcollect.robots.model import RobotModel
 
@@ -60,7 +62,10 @@ class Trace:
         self.rows.append((s.stamp, self.phase, s.position.copy(), s.current.copy(), raw.copy(),
                           np.array(truth, dtype=float), self.reference.copy()))
         if self.online:
-            self.estimates.append(np.array([src.observe(s) for src in self.online]).reshape(-1, 6))
+            estimates = np.array([src.observe(s) for src in self.online]).reshape(-1, 6)
+            self.estimates.append(estimates)
+            if live_tap.current() is not None:          # a live viewer's (--live): the loop's estimate
+                live_tap.values("/estimate/wrench", stamp_ns(s.stamp), estimates[0])
 
     def online_estimates(self, label: str) -> np.ndarray:
         """(frames so far, 6) of an online source."""

@@ -20,6 +20,7 @@ import numpy as np
 
 from ftcollect import __version__
 from ftcollect.errors import LogError
+from ftcollect.logfile import tap as _tap
 from ftcollect.logfile.format import (ACTIVE_SUFFIX, CHUNK_SIZE, LIBRARY_PREFIX, LOG_SCHEMA_VERSION, METADATA_NAME,
                                       TOPICS, layouts)
 from ftcollect.logfile.mcap_writer import McapWriter, RecordBlock
@@ -58,6 +59,8 @@ class LogWriter:
         self.frames = 0
         self._file: Any = None
         self._writer: McapWriter | None = None
+        self._tap: _tap.Tap | None = None          # a live viewer's (logfile/tap.py), taken when opened
+        self._tap_key = ""
 
     # -- lifecycle ------------------------------------------------------------------------
     def __enter__(self) -> LogWriter:
@@ -103,6 +106,9 @@ class LogWriter:
                                                     **self.metadata}.items()})
         self._writer = w
         self._file.flush()          # a killed process leaves an MCAP that says what it was, never 0 bytes
+        self._tap = _tap.current()
+        if self._tap is not None:
+            self._tap_key = self._tap.opened(self.metadata, self.joint_names, self.ft_frame, self.reference_frame)
         self._layouts = layouts(self.joint_names, self.ft_frame, self.reference_frame)
         # frames wait in a block of message records until their chunk is full (or an event
         # comes): per frame only its arrays are copied in; see RecordBlock
@@ -125,6 +131,12 @@ class LogWriter:
         self._file.close()
         self._writer = None
         os.replace(self.active, self.path)
+        self._untap()
+
+    def _untap(self) -> None:
+        if self._tap is not None:
+            self._tap.closed(self._tap_key)
+            self._tap = None
 
     def discard(self) -> None:
         """Close and remove the unfinished file (an episode that recorded nothing)."""
@@ -133,6 +145,7 @@ class LogWriter:
         self._file.close()
         self._writer = None
         self.active.unlink(missing_ok=True)
+        self._untap()
 
     # -- writing ---------------------------------------------------------------------------
     def _add(self, topic: str, stamp_ns: int, data: bytes) -> None:
@@ -156,6 +169,9 @@ class LogWriter:
         `wrench_stamp` (ns, robot clock): when the F/T sample was taken, if not at t (a real
         sensor's latest sample, aligned to the robot's period): the wrench message's header
         stamp, so that its age is t minus it; None: the sample is the frame's own."""
+        if self._tap is not None:
+            self._tap.frame(self._tap_key, t, position, current, wrench, command, command_velocity, true_wrench,
+                            reference)
         key = (wrench is not None, true_wrench is not None, reference is not None, wrench_stamp is not None)
         if key != self._block_key or self._rows == self._row_limit:
             self._start_block(key)
@@ -260,4 +276,6 @@ class LogWriter:
         store = typestore()
         msg = store.types["std_msgs/msg/String"](data=json.dumps({"event": name, **fields}, sort_keys=True))
         self._add("/events", stamp_ns, bytes(store.serialize_cdr(msg, "std_msgs/msg/String")))
+        if self._tap is not None:
+            self._tap.event(self._tap_key, stamp_ns, name, fields)
 

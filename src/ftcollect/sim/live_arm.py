@@ -50,6 +50,7 @@ class LiveArm:
         s = self._robot.read_state()
         self._position = s.position.copy()
         self._current = s.current.copy()
+        self._command = s.position.copy()
         self._wrench = np.asarray(s.wrench, dtype=float).copy() if s.wrench is not None else np.zeros(6)
         self.steps = 0
 
@@ -60,6 +61,7 @@ class LiveArm:
         """One control period toward `command` (rad); the measured positions and currents."""
         with self._lock:
             robot = self._robot
+            self._command = np.array(command, dtype=float)
             try:
                 robot.send_setpoint(np.asarray(command, dtype=float))
             except SetpointError:
@@ -77,6 +79,13 @@ class LiveArm:
     def wrench(self) -> np.ndarray:
         """The wrist sensor's latest raw reading (6,) N, Nm, sensor frame, gravity and bias in."""
         return self._wrench
+
+    def live_state(self) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For a live viewer (serve-sim --live): robot time (s), positions, currents, the raw
+        reading, the true external wrench and the latest command, at one instant."""
+        with self._lock:
+            return (self.steps * self.period, self._position.copy(), self._current.copy(), self._wrench.copy(),
+                    self._robot.true_external_wrench().copy(), self._command.copy())
 
     def tool_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The F/T frame's pose in the base frame at q: translation (3,) m, quaternion (x, y,
