@@ -2,17 +2,19 @@
 
 fsds on the simulator (`--frames` frames in episodes of `--episode-frames`, `--workers`
 processes), interleaved over `--rounds` rounds: without the live view, with its server and
-tap but no viewer connected, and with a Foxglove protocol client subscribed to every
-channel (the server then builds and sends every message: the case that costs). Each run's
-logs are compared byte for byte with the first plain run's.
+tap but no viewer connected, and with a viewer subscribed to every channel (the server
+then builds and sends every message: the case that costs); the viewer is a Foxglove
+protocol client in a process of its own, as the Foxglove app is. Each run's logs are
+compared byte for byte with the first plain run's.
 
-    python benchmarks/bench_live.py [--frames 12000] [--episode-frames 3000] [--workers 2] [--rounds 3]
+    python benchmarks/bench_live.py [--frames 36000] [--episode-frames 6000] [--workers 1] [--rounds 5]
 """
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -25,17 +27,36 @@ from ftcollect.sim.backend import sim_backend
 
 from results import Report
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from test_live import Client  # noqa: E402   the tests' Foxglove protocol client
+TESTS = Path(__file__).resolve().parent.parent / "tests"
+# the tests' Foxglove protocol client, in a process of its own: it says how many joint-state
+# messages it received once its stdin closes
+VIEWER = f"""
+import sys, threading
+sys.path.insert(0, {str(TESTS)!r})
+from test_live import Client
+c = Client(int(sys.argv[1]))
+print("ready", flush=True)
+sys.stdin.read()
+threading.Event().wait(0.3)
+c.close()
+print(len(c.messages.get("/joint_states", [])), flush=True)
+"""
+
+
+def viewer(port: int) -> subprocess.Popen:
+    p = subprocess.Popen([sys.executable, "-c", VIEWER, str(port)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                         text=True)
+    assert p.stdout is not None and p.stdout.readline().strip() == "ready"
+    return p
 
 
 def main() -> None:
     report = Report("bench_live")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=12000)
-    ap.add_argument("--episode-frames", type=int, default=3000)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--frames", type=int, default=36000)
+    ap.add_argument("--episode-frames", type=int, default=6000)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
     config = FsdsConfig(ik_class=1, frames=args.frames, episode_frames=args.episode_frames, seed=0)
     times: dict[str, list[float]] = {"plain": [], "live": [], "viewer": []}
@@ -51,7 +72,7 @@ def main() -> None:
                     server = LiveServer("127.0.0.1", 0)
                     tap.install(server.tap())
                     if kind == "viewer":
-                        client = Client(server.port)
+                        client = viewer(server.port)
                 try:
                     t0 = time.perf_counter()
                     collect_fsds(config, out, sim_backend, workers=args.workers)
@@ -59,9 +80,8 @@ def main() -> None:
                 finally:
                     tap.install(None)
                     if client is not None:
-                        time.sleep(0.3)
-                        client.close()
-                        received.append(len(client.messages.get("/joint_states", [])))
+                        out_text, _ = client.communicate("", timeout=30)
+                        received.append(int(out_text.split()[-1]))
                     if server is not None:
                         server.close()
                 logs = {p.name: p.read_bytes() for p in sorted(out.glob("*.mcap"))}
@@ -72,6 +92,8 @@ def main() -> None:
     robot_s = args.frames * config.control_period
     report.print(f"fsds, {args.frames} frames ({robot_s:g} s of robot time) in episodes of {args.episode_frames}, "
                  f"{args.workers} worker(s), median of {args.rounds} rounds")
+    for kind, values in times.items():
+        report.print(f"  {kind} runs, s: " + " ".join(f"{v:.2f}" for v in values))
     for kind, label in (("plain", "without --live"), ("live", "--live, no viewer"),
                         ("viewer", "--live, a viewer subscribed to every channel")):
         report.print(f"{label}: {med[kind]:.2f} s = {robot_s / med[kind]:.0f}x real time"

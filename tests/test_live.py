@@ -327,3 +327,31 @@ def test_an_experiments_loop_estimate_goes_to_the_viewer_with_its_frame(tmp_path
     for frame, values in zip(items[1:-1:2], items[2:-1:2]):
         assert values[2] == "/estimate/wrench" and values[3] == frame[2]      # the frame's stamp
     np.testing.assert_array_equal([v[4][0] for v in items[2:-1:2]], [1.0, 2.0, 3.0, 4.0])
+
+
+def test_the_viewers_prebuilt_messages_are_the_bytes_rosbags_gives():
+    store = typestore()
+    T = store.types
+    rng = np.random.default_rng(0)
+    frames = [("world", "base"), ("base", "link1"), ("link6", "ft_frame")]
+    with LiveServer("127.0.0.1", 0) as server:
+        tf = server.tf_template(frames)
+        for _ in range(3):
+            values = rng.normal(size=7 * len(frames))
+            stamp = (int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9)))
+            msg = T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+                header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=stamp[0], nanosec=stamp[1]),
+                                                frame_id=parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=values[7 * k], y=values[7 * k + 1], z=values[7 * k + 2]),
+                    rotation=T["geometry_msgs/msg/Quaternion"](x=values[7 * k + 3], y=values[7 * k + 4],
+                                                               z=values[7 * k + 5], w=values[7 * k + 6])))
+                for k, (parent, child) in enumerate(frames)])
+            assert tf.pack(values.tolist(), [stamp] * len(frames)) == bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
+        markers = server.marker_template("ft_frame")
+        values = rng.normal(size=18)
+        decoded = store.deserialize_cdr(markers.pack(values.tolist(), [(7, 8)] * 3), "visualization_msgs/msg/MarkerArray")
+        for k, m in enumerate(decoded.markers):
+            end = m.points[1]
+            np.testing.assert_array_equal([end.x, end.y, end.z, m.scale.x, m.scale.y, m.scale.z], values[6 * k: 6 * k + 6])
+            assert (m.header.stamp.sec, m.header.stamp.nanosec) == (7, 8) and m.header.frame_id == "ft_frame"

@@ -67,6 +67,13 @@ class Scene3D:
         self.assets[f"{PACKAGE}/{name}.urdf"] = self.urdf.encode()
         sites = [m.site(k).name for k in range(m.nsite)]
         self._ft = sites.index("ft_frame") if "ft_frame" in sites else None
+        # the TF tree: every body in its parent's frame, then the F/T frame in its body's
+        self._bodies = np.arange(1, m.nbody)
+        self._parents = m.body_parentid[1:].astype(int)
+        self.frames = [(_body_name(m, int(p)), _body_name(m, int(b))) for b, p in zip(self._bodies, self._parents)]
+        if self._ft is not None:
+            self.frames.append((_body_name(m, int(m.site_bodyid[self._ft])), "ft_frame"))
+            self._ft_pose = np.concatenate([m.site_pos[self._ft], np.roll(m.site_quat[self._ft], -1)])
 
     @classmethod
     def from_xml(cls, xml: str, name: str = "robot") -> Scene3D:
@@ -148,24 +155,27 @@ class Scene3D:
         return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
 
     # -- TF ----------------------------------------------------------------------------------
-    def transforms(self, q: np.ndarray) -> list[Transform]:
-        """Each body's pose in its parent's frame at joint positions q (and the F/T frame's in
-        its body's)."""
+    def poses(self, q: np.ndarray) -> np.ndarray:
+        """(len(frames), 7): each frame's pose in its parent's at joint positions q, as
+        translation (m) and quaternion x, y, z, w."""
         m, d = self.m, self.data
         d.qpos[: len(q)] = q
         mujoco.mj_kinematics(m, d)
-        out = []
-        for b in range(1, m.nbody):
-            p = int(m.body_parentid[b])
-            Rp = d.xmat[p].reshape(3, 3)
-            t = Rp.T @ (d.xpos[b] - d.xpos[p])
-            rel = np.empty(4)
-            mujoco.mju_negQuat(rel, d.xquat[p])
-            quat = np.empty(4)
-            mujoco.mju_mulQuat(quat, rel, d.xquat[b])
-            out.append(Transform(_body_name(m, p), _body_name(m, b), t, np.roll(quat, -1)))
+        b, p = self._bodies, self._parents
+        Rp = d.xmat[p].reshape(-1, 3, 3)
+        out = np.empty((len(self.frames), 7))
+        out[: len(b), :3] = np.einsum("kji,kj->ki", Rp, d.xpos[b] - d.xpos[p])
+        qp, qb = d.xquat[p], d.xquat[b]                       # w, x, y, z
+        w1, v1 = qp[:, :1], -qp[:, 1:]                          # the parent's conjugate
+        w2, v2 = qb[:, :1], qb[:, 1:]
+        cross = v1[:, [1, 2, 0]] * v2[:, [2, 0, 1]] - v1[:, [2, 0, 1]] * v2[:, [1, 2, 0]]   # np.cross, 10x faster
+        out[: len(b), 3:6] = w1 * v2 + w2 * v1 + cross
+        out[: len(b), 6] = (w1 * w2)[:, 0] - np.einsum("ki,ki->k", v1, v2)
         if self._ft is not None:
-            s = self._ft
-            out.append(Transform(_body_name(m, int(m.site_bodyid[s])), "ft_frame", m.site_pos[s].copy(),
-                                 np.roll(m.site_quat[s], -1)))
+            out[-1] = self._ft_pose
         return out
+
+    def transforms(self, q: np.ndarray) -> list[Transform]:
+        """poses(q) as (parent, child, translation, rotation) each."""
+        return [Transform(parent, child, pose[:3], pose[3:])
+                for (parent, child), pose in zip(self.frames, self.poses(q))]

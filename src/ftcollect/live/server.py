@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from ftcollect.errors import LiveError
+from ftcollect.live.cdr import Scattered
 from ftcollect.logfile.format import layouts
 from ftcollect.logfile.tap import Tap
 from ftcollect.robots.tool import ToolInfo
@@ -53,6 +54,7 @@ from ftcollect.schemas import typestore
 DEFAULT_PORT = 8765
 RATE_HZ = 30.0
 ARROW_M_PER_N = 0.01
+ARROW_SCALE = (0.006, 0.012, 0.015)     # m: shaft diameter, head diameter, head length
 WRENCH = "geometry_msgs/msg/WrenchStamped"
 STRING = "std_msgs/msg/String"
 TOPICS = {
@@ -111,6 +113,8 @@ class _Episode:
                              com=np.asarray(tool.get("com", [0.0, 0.0, 0.0]), dtype=float),
                              tip=np.asarray(tool.get("tip", [0.0, 0.0, 0.0]), dtype=float))
         self.scene: Any = None
+        self.tf: Scattered | None = None        # the scene's /tf bytes (live/cdr.py)
+        self.markers: Scattered | None = None
 
 
 class LiveServer:
@@ -268,6 +272,7 @@ class LiveServer:
             name = str(e.metadata.get("description") or e.metadata.get("robot") or "robot")
             name = name.rstrip("/").rsplit("/", 1)[-1]
             e.scene = Scene3D.from_xml(item[2], name)
+            e.tf = self.tf_template(e.scene.frames)
             self._assets = dict(e.scene.assets)
             self._urdf = self._string(e.scene.urdf)
             self._latched("/robot_description")
@@ -292,12 +297,16 @@ class LiveServer:
         self._log("/joint_states", lambda: L["joint_states"].pack(t, position, current), TOPICS["/joint_states"])
         self._log("/joint_command", lambda: L["command"].pack(t, command, command_velocity), TOPICS["/joint_command"])
         external = None
-        if e.scene is not None:
-            transforms = e.scene.transforms(position)
-            self._log("/tf", lambda: self._tf(t, transforms), TOPICS["/tf"])
+        stamp = (t // 1_000_000_000, t % 1_000_000_000)
+        if e.scene is not None and e.tf is not None:
+            tf = e.tf
+            poses = e.scene.poses(position)
+            self._log("/tf", lambda: tf.pack(poses.reshape(-1).tolist(), [stamp] * len(poses)), TOPICS["/tf"])
             g = e.scene.gravity_in_ft(position)
-            if wrench is not None and g is not None:
-                external = wrench - e.tool.weight_wrench(g)
+            if wrench is not None and g is not None:           # robots/tool.py's weight_wrench, without np.cross
+                f, c = e.tool.mass * g, e.tool.com
+                external = wrench - np.array([f[0], f[1], f[2], c[1] * f[2] - c[2] * f[1], c[2] * f[0] - c[0] * f[2],
+                                              c[0] * f[1] - c[1] * f[0]])
         if wrench is not None:
             self._log("/ft_sensor/wrench", lambda: L["wrench"].pack_flat(t, wrench))
         if external is not None:
@@ -307,47 +316,67 @@ class LiveServer:
         if reference is not None:
             self._log("/reference/wrench", lambda: L["reference"].pack_flat(t, reference))
         arrows = {"external": external, "truth": true_wrench, "estimate": self._estimate}
-        self._log("/markers", lambda: self._markers(t, e.ft_frame, arrows), TOPICS["/markers"])
+        self._log("/markers", lambda: self._markers(e, stamp, arrows), TOPICS["/markers"])
 
-    # -- messages built here ---------------------------------------------------------------
-    def _stamp(self, t: int) -> Any:
-        return self._store.types["builtin_interfaces/msg/Time"](sec=t // 1_000_000_000, nanosec=t % 1_000_000_000)
+    # -- messages built here: each type's bytes once, then only its numbers (live/cdr.py) --------
+    def _stamp(self, stamp: tuple[int, int]) -> Any:
+        return self._store.types["builtin_interfaces/msg/Time"](sec=stamp[0], nanosec=stamp[1])
 
-    def _tf(self, t: int, transforms: list) -> bytes:
+    def tf_template(self, frames: list[tuple[str, str]]) -> Scattered:
+        """/tf of these (parent, child) frames: doubles 7 per frame (translation, quaternion
+        x y z w), a stamp per frame."""
         T = self._store.types
-        stamp = self._stamp(t)
-        msgs = [T["geometry_msgs/msg/TransformStamped"](
-            header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=tr.parent), child_frame_id=tr.child,
-            transform=T["geometry_msgs/msg/Transform"](
-                translation=T["geometry_msgs/msg/Vector3"](x=float(tr.translation[0]), y=float(tr.translation[1]),
-                                                           z=float(tr.translation[2])),
-                rotation=T["geometry_msgs/msg/Quaternion"](x=float(tr.rotation[0]), y=float(tr.rotation[1]),
-                                                           z=float(tr.rotation[2]), w=float(tr.rotation[3]))))
-            for tr in transforms]
-        return self._serialize(T["tf2_msgs/msg/TFMessage"](transforms=msgs), TOPICS["/tf"])
 
-    def _markers(self, t: int, frame: str, arrows: dict[str, np.ndarray | None]) -> bytes:
+        def make(d: Any, stamps: Any) -> bytes:
+            msgs = [T["geometry_msgs/msg/TransformStamped"](
+                header=T["std_msgs/msg/Header"](stamp=self._stamp(stamps[k]), frame_id=parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=d[7 * k], y=d[7 * k + 1], z=d[7 * k + 2]),
+                    rotation=T["geometry_msgs/msg/Quaternion"](x=d[7 * k + 3], y=d[7 * k + 4], z=d[7 * k + 5],
+                                                               w=d[7 * k + 6])))
+                for k, (parent, child) in enumerate(frames)]
+            return self._serialize(T["tf2_msgs/msg/TFMessage"](transforms=msgs), TOPICS["/tf"])
+        return Scattered(make, 7 * len(frames), len(frames))
+
+    def marker_template(self, frame: str) -> Scattered:
+        """/markers: an arrow per COLOURS at `frame`; doubles 6 per arrow (its end point,
+        m, then its scale: shaft and head diameters, head length; zero hides it), a stamp
+        per arrow."""
         T = self._store.types
-        stamp = self._stamp(t)
         P, V3 = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Vector3"]
-        markers = []
-        for k, (name, w) in enumerate(arrows.items()):
-            r, g, b = COLOURS[name]
-            force = np.zeros(3) if w is None else np.asarray(w[:3]) * ARROW_M_PER_N
-            markers.append(T["visualization_msgs/msg/Marker"](
-                header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=frame), ns=name, id=k,
-                type=0, action=0 if w is not None else 2,       # ARROW; DELETE where there is none
-                pose=T["geometry_msgs/msg/Pose"](position=P(x=0.0, y=0.0, z=0.0),
-                                                 orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0,
-                                                                                               w=1.0)),
-                scale=V3(x=0.006, y=0.012, z=0.015),
-                color=T["std_msgs/msg/ColorRGBA"](r=r, g=g, b=b, a=1.0),
-                lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0), frame_locked=True,
-                points=[P(x=0.0, y=0.0, z=0.0), P(x=float(force[0]), y=float(force[1]), z=float(force[2]))],
-                colors=[], texture_resource="",
-                texture=T["sensor_msgs/msg/CompressedImage"](
-                    header=T["std_msgs/msg/Header"](stamp=stamp, frame_id=""), format="", data=np.zeros(0, np.uint8)),
-                uv_coordinates=[], text="", mesh_resource="",
-                mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
-                mesh_use_embedded_materials=False))
-        return self._serialize(T["visualization_msgs/msg/MarkerArray"](markers=markers), TOPICS["/markers"])
+
+        def make(d: Any, stamps: Any) -> bytes:
+            markers = []
+            for k, name in enumerate(COLOURS):
+                r, g, b = COLOURS[name]
+                header = T["std_msgs/msg/Header"](stamp=self._stamp(stamps[k]), frame_id=frame)
+                markers.append(T["visualization_msgs/msg/Marker"](
+                    header=header, ns=name, id=k, type=0, action=0,               # ARROW, ADD
+                    pose=T["geometry_msgs/msg/Pose"](position=P(x=0.0, y=0.0, z=0.0),
+                                                     orientation=T["geometry_msgs/msg/Quaternion"](
+                                                         x=0.0, y=0.0, z=0.0, w=1.0)),
+                    scale=V3(x=d[6 * k + 3], y=d[6 * k + 4], z=d[6 * k + 5]),
+                    color=T["std_msgs/msg/ColorRGBA"](r=r, g=g, b=b, a=1.0),
+                    lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0), frame_locked=True,
+                    points=[P(x=0.0, y=0.0, z=0.0), P(x=d[6 * k], y=d[6 * k + 1], z=d[6 * k + 2])],
+                    colors=[], texture_resource="",
+                    texture=T["sensor_msgs/msg/CompressedImage"](
+                        header=T["std_msgs/msg/Header"](stamp=self._stamp((0, 0)), frame_id=""), format="",
+                        data=np.zeros(0, np.uint8)),
+                    uv_coordinates=[], text="", mesh_resource="",
+                    mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+                    mesh_use_embedded_materials=False))
+            return self._serialize(T["visualization_msgs/msg/MarkerArray"](markers=markers), TOPICS["/markers"])
+        return Scattered(make, 6 * len(COLOURS), len(COLOURS))
+
+    def _markers(self, e: _Episode, stamp: tuple[int, int], arrows: dict[str, np.ndarray | None]) -> bytes:
+        values: list[float] = []
+        for name in COLOURS:
+            w = arrows.get(name)
+            if w is None:
+                values += [0.0] * 6
+            else:
+                values += [float(v) for v in np.asarray(w[:3]) * ARROW_M_PER_N] + list(ARROW_SCALE)
+        if e.markers is None:
+            e.markers = self.marker_template(e.ft_frame)
+        return e.markers.pack(values, [stamp] * len(COLOURS))
