@@ -12,7 +12,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet --disable-pip-version-check torch==2.13.0
-	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,train,onnx,serial,ros2,live]'
+	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,train,onnx,serial,ros2,live,ray]'
 	touch $@
 
 DEMO := demo-output

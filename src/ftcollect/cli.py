@@ -203,8 +203,15 @@ def _interruptible(command):
     return run
 
 
-def _recipe_options(tool: str, out: str | None = "logs", seed: int = 0):
-    """The options every collection recipe takes (`out`: --out's default; None: required)."""
+def _recipe_options(tool: str, out: str | None = "logs", seed: int = 0, *, distributed: bool = True):
+    """The options every collection recipe takes (`out`: --out's default; None: required;
+    `distributed`: --executor too)."""
+    executor = click.option(
+        "--executor", default=None, metavar="local|ray[:ADDRESS]",
+        help="Where the episodes run: local (the default: this machine, --workers processes) or ray (each episode a "
+             "task on a Ray cluster: RAY_ADDRESS's, ray:HEAD:6379's, or a local one; needs ftcollect[ray]); "
+             "--out is then a directory every node sees or an fsspec URL (s3://BUCKET/logs). The same logs, byte "
+             "for byte.") if distributed else (lambda f: f)
     return _options(
         _interruptible,
         click.option("--ik-class", type=int, required=True, help="IK class id (see the class file)."),
@@ -219,6 +226,7 @@ def _recipe_options(tool: str, out: str | None = "logs", seed: int = 0):
                      required=out is None),
         click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
                      help="Episodes run at once, one process each (at most the CPU cores help)."),
+        executor,
         click.option("--control-rate", type=click.FloatRange(min=1.0), default=None,
                      help="Hz [default: 100 on the simulator, 125 on a Denso in b-CAP slave mode]"),
         click.option("--tool", type=click.Choice(["sphere50", "pin20"]), default=tool, show_default=True),
@@ -319,7 +327,7 @@ _COUNT_WORDS = {"unfinished": "unfinished (the episode ended mid-trial)",
                 "unreachable": "skipped (no reachable start pose)"}
 
 
-def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: int, seed: int, workers: int,
+def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: int, seed: int, runs_on: str,
              out_dir: str, run) -> None:
     """Run a recipe with a progress display and print what it did; an interrupted run exits
     with 130 (SIGINT) or 143 (SIGTERM) after saying what was written."""
@@ -329,7 +337,7 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
     from ftcollect.progress import Progress
 
     click.echo(f"{name}: IK class {ik_class}, {total} frames ({total * period:g} s of robot time) in "
-               f"{n_episodes} episode(s), seed {seed}, {workers} worker(s) -> {out_dir}")
+               f"{n_episodes} episode(s), seed {seed}, {runs_on} -> {out_dir}")
     begin = time.perf_counter()
     with Progress(total, "frames", name) as bar:
         summary = run(bar.set)
@@ -349,8 +357,9 @@ def _collect(name: str, total: int, period: float, n_episodes: int, ik_class: in
         for e in written:
             click.echo(f"  wrote {e.path} ({e.frames} frames)")
     else:          # one screen: the first and the last
-        click.echo(f"  wrote {len(written)} logs to {out_dir}: {written[0].path.name} ({written[0].frames} frames) "
-                   f".. {written[-1].path.name} ({written[-1].frames} frames)")
+        first, last = (str(e.path).rsplit("/", 1)[-1] for e in (written[0], written[-1]))
+        click.echo(f"  wrote {len(written)} logs to {out_dir}: {first} ({written[0].frames} frames) "
+                   f".. {last} ({written[-1].frames} frames)")
     if summary.interrupted:
         open_ = [e for e in episodes if e.stop_reason == "interrupted" and e.written]
         cut = "".join(f"; episode {e.index} ended at frame {e.frames} (its log says \"interrupted\")" for e in open_)
@@ -389,6 +398,19 @@ def _run_recipe_live(name: str, config_type: Any, collect: Any, common: dict[str
         rate = own
         if c["workers"] != 1:
             raise click.UsageError("--workers: one real arm runs one episode at a time; leave --workers at 1")
+    from ftcollect.distributed import parse_executor
+
+    address = parse_executor(c.get("executor"))
+    if address is not None:
+        if hardware is not None:
+            raise click.UsageError("--executor ray runs simulated episodes on a cluster; a real arm runs from this "
+                                   "machine, one episode at a time: leave --executor out")
+        if c["workers"] != 1:
+            raise click.UsageError("--workers is the local process pool's; on Ray every CPU of the cluster runs an "
+                                   "episode: leave --workers out")
+        if c["live"] is not None:
+            raise click.UsageError("--live shows the episodes of this machine; with --executor ray they run on the "
+                                   "cluster's workers: leave --live out")
     period, total, per_episode = _frames(c["duration"], c["frames"], c["episode_s"], rate)
     if episodes is not None:
         total = episodes * per_episode
@@ -400,8 +422,16 @@ def _run_recipe_live(name: str, config_type: Any, collect: Any, common: dict[str
     workers, out_dir = c["workers"], c["out_dir"]
     n_episodes = len(episode_specs(c["seed"], total, per_episode))
     simulator = functools.partial(sim_backend, realism=c["realism"], warmup=c["warmup"], variant=c["variant"])
+    if hardware is None and address is not None:
+        from ftcollect.distributed.executor import RayExecutor
+
+        # what an episode imports, imported by the workers while this process checks the run
+        with RayExecutor(address, preload=(collect.__module__, "ftcollect.sim.backend")) as ray:
+            _collect(name, total, period, n_episodes, c["ik_class"], c["seed"], f"on {ray.describe()}", out_dir,
+                     lambda progress: collect(config, out_dir, simulator, executor=ray, progress=progress))
+        return
     if hardware is None:
-        _collect(name, total, period, n_episodes, c["ik_class"], c["seed"], workers, out_dir,
+        _collect(name, total, period, n_episodes, c["ik_class"], c["seed"], f"{workers} worker(s)", out_dir,
                  lambda progress: collect(config, out_dir, simulator, workers=workers, progress=progress))
         return
     start = None
@@ -423,7 +453,7 @@ def _run_recipe_live(name: str, config_type: Any, collect: Any, common: dict[str
         _realtime(name, c["rt_priority"])
     click.echo(f"{name} on the real arm {hardware.robot} with the F/T sensor {hardware.ft}: the arm moves; keep the "
                "emergency stop within reach (Ctrl-C stops it under control)")
-    _collect(name, total, period, n_episodes, c["ik_class"], c["seed"], 1, out_dir,
+    _collect(name, total, period, n_episodes, c["ik_class"], c["seed"], "1 worker(s)", out_dir,
              lambda progress: collect(config, out_dir, hardware, workers=1, progress=progress))
 
 
@@ -629,7 +659,7 @@ def _experiment_options(tool: str):
     """A recipe's options (--out required; seed 1000: not the recipes' default, so that the
     experiment's motions are not among a model's training ones) and the estimators."""
     return _options(
-        _recipe_options(tool, out=None, seed=1000),
+        _recipe_options(tool, out=None, seed=1000, distributed=False),
         click.option("--estimator", "estimators", multiple=True, required=True,
                      help="A run directory of train, finetune or identify (exported first with ftcollect export), or "
                           "zero (an estimator that says zero: the control); repeat for several side by side."),
@@ -995,8 +1025,13 @@ def recover_cmd(file: str, output: str | None) -> None:
 @click.option("--mapping", "mapping_files", type=click.Path(exists=True, dir_okay=False), multiple=True,
               help="TOML topic/field mapping for other robots' bags (see datasets/bags.py): once for every bag, or "
                    "once per input in the inputs' order (a.bag b/ --mapping a.toml --mapping b.toml).")
+@click.option("--executor", default=None, metavar="local|ray[:ADDRESS]",
+              help="Where the inputs are read and derived: local (the default: this process) or ray (one task per log "
+                   "or bag on a Ray cluster: RAY_ADDRESS's, ray:HEAD:6379's, or a local one; the inputs on paths every "
+                   "node sees). The release is written here, the same bytes either way.")
 def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str, split: str,
-                cutoff: float, zero_phase: bool, no_tare: bool, mapping_files: tuple[str, ...]) -> None:
+                cutoff: float, zero_phase: bool, no_tare: bool, mapping_files: tuple[str, ...],
+                executor: str | None) -> None:
     """Convert ftcollect logs (files or directories) into a versioned Parquet release."""
     from ftcollect.datasets.release import ConvertOptions, convert
     from ftcollect.datasets.signals import DerivativeFilter
@@ -1016,8 +1051,20 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
         raise click.UsageError(f"{len(mapping_files)} --mapping for {len(inputs)} inputs: give one for every input, "
                                "or one per input in the inputs' order")
     mapping = [TopicMapping.load(m) for m in mapping_files] or None
-    _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
-        list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn)))
+    from ftcollect.distributed import parse_executor
+
+    address = parse_executor(executor)
+    if address is None:
+        _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
+            list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn)))
+        return
+    from ftcollect.distributed.executor import RayExecutor
+
+    with RayExecutor(address, preload=("ftcollect.datasets.release",)) as ray:
+        click.echo(f"convert: reading {len(inputs)} input(s) on {ray.describe()}")
+        _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
+            list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn,
+            executor=ray)))
 
 
 def _with_progress(label: str, unit: str, run: Any) -> tuple[Any, float]:

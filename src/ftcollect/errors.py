@@ -214,3 +214,8 @@ class ExperimentError(FtcollectError):
 
 class LiveError(FtcollectError):
     """The live viewer's server cannot start as asked (--live)."""
+
+
+class ExecutorError(FtcollectError):
+    """A run cannot be spread as asked (--executor): Ray is not installed, its cluster cannot
+    be reached, or an output URL names a file system fsspec cannot open."""

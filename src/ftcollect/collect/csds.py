@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -35,6 +36,9 @@ from ftcollect.control.safety import SafetyLimits
 from ftcollect.errors import IKError, RecipeError
 from ftcollect.planners import ArmIK, IKClass, get_class, load_ik_classes
 from ftcollect.robot import Backend
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import RayExecutor
 from ftcollect.robots.scene import ToolName
 
 NORMAL = 2                                     # the contact frame's z: into the plate
@@ -210,7 +214,9 @@ def run_episode(config: CsdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 
 
 def collect_csds(config: CsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                 progress: Progress | None = None) -> RunSummary:
-    """Run all episodes (in `workers` processes) and return what they wrote."""
+                 progress: Progress | None = None, executor: RayExecutor | None = None) -> RunSummary:
+    """Run all episodes (in `workers` processes, or on `executor`'s Ray cluster) and return
+    what they wrote."""
     check_run(config)
-    return collect(run_episode, "csds", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "csds", config, out_dir, backend, workers=workers, progress=progress,
+                   executor=executor)

@@ -55,7 +55,7 @@ def episode_specs(seed: int, frames: int, episode_frames: int) -> list[EpisodeSp
 @dataclass(frozen=True)
 class EpisodeResult:
     index: int
-    path: Path
+    path: Path | str                  # the log; a URL where it went to an object store (distributed/)
     frames: int
     segments: int                     # planned free-space motions
     plan_failures: int

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from ftcollect.errors import RecipeError
 from ftcollect.planners import JointTrajectory, PoseSampler, classify, get_class, load_ik_classes
 from ftcollect.planners.excitation import ExcitationCheck, FourierExcitation, fit_scales
 from ftcollect.robot import Backend
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import RayExecutor
 
 
 @dataclass(frozen=True)
@@ -123,7 +127,9 @@ def check_run(config: ExciteConfig) -> None:
 
 
 def collect_excite(config: ExciteConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                   progress: Progress | None = None) -> RunSummary:
-    """Run all episodes (in `workers` processes) and return what they wrote."""
+                   progress: Progress | None = None, executor: RayExecutor | None = None) -> RunSummary:
+    """Run all episodes (in `workers` processes, or on `executor`'s Ray cluster) and return
+    what they wrote."""
     check_run(config)
-    return collect(run_episode, "excite", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "excite", config, out_dir, backend, workers=workers, progress=progress,
+                   executor=executor)

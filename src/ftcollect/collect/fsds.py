@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ftcollect.collect.config import RecipeConfig
 from ftcollect.collect.episode import Episode, EpisodeResult, EpisodeSpec, check_region
@@ -18,6 +19,9 @@ from ftcollect.collect.phases.moves import hold_still, planned_motions, run_unre
 from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.planners import PoseSampler, get_class, load_ik_classes
 from ftcollect.robot import Backend
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import RayExecutor
 
 
 @dataclass(frozen=True)
@@ -51,7 +55,9 @@ def check_run(config: FsdsConfig) -> None:
 
 
 def collect_fsds(config: FsdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                 progress: Progress | None = None) -> RunSummary:
-    """Run all episodes (in `workers` processes) and return what they wrote."""
+                 progress: Progress | None = None, executor: RayExecutor | None = None) -> RunSummary:
+    """Run all episodes (in `workers` processes, or on `executor`'s Ray cluster) and return
+    what they wrote."""
     check_run(config)
-    return collect(run_episode, "fsds", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "fsds", config, out_dir, backend, workers=workers, progress=progress,
+                   executor=executor)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +26,9 @@ from ftcollect.collect.pool import Progress, RunSummary, collect
 from ftcollect.control.admittance import AdmittanceGains, ForceController
 from ftcollect.planners import get_class, load_ik_classes
 from ftcollect.robot import Backend
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import RayExecutor
 
 # a light hand moves the tool: 10 N -> 4 cm/s, at most 5 cm/s; the wrist turns at 2 Nm -> 0.5 rad/s
 GUIDING = AdmittanceGains(mass=(2.0,) * 3 + (0.02,) * 3, damping=(250.0,) * 3 + (4.0,) * 3,
@@ -61,7 +65,9 @@ def run_episode(config: HgdsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 
 
 def collect_hgds(config: HgdsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                 progress: Progress | None = None) -> RunSummary:
-    """Run all episodes (in `workers` processes) and return what they wrote."""
+                 progress: Progress | None = None, executor: RayExecutor | None = None) -> RunSummary:
+    """Run all episodes (in `workers` processes, or on `executor`'s Ray cluster) and return
+    what they wrote."""
     get_class(load_ik_classes(config.classes_file, config.robot), config.ik_class)
-    return collect(run_episode, "hgds", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "hgds", config, out_dir, backend, workers=workers, progress=progress,
+                   executor=executor)

@@ -98,17 +98,18 @@ def on_abort(hook: Callable[[], None] | None) -> None:
 
 
 @contextmanager
-def handle_signals() -> Iterator[None]:
+def handle_signals(*, escalate: bool = True) -> Iterator[None]:
     """Record SIGINT and SIGTERM while inside; the previous handlers are put back after.
     Nested use keeps the outer one's state; off the main thread (where Python cannot set
-    handlers) it does nothing."""
+    handlers) it does nothing. `escalate`: a second signal aborts (as install's); False in
+    a task of a distributed run, which its driver stops (distributed/executor.py)."""
     global _requested
     if _record in (signal.getsignal(s) for s in SIGNALS) or threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = {s: signal.getsignal(s) for s in SIGNALS}
     _requested = None
-    install(escalate=True)
+    install(escalate=escalate)
     try:
         yield
     finally:

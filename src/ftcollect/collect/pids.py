@@ -30,7 +30,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pinocchio as pin
@@ -45,6 +45,9 @@ from ftcollect.errors import IKError, Interrupted, RecipeError
 from ftcollect.planners import IKClass, get_class, load_ik_classes
 from ftcollect.robot import Backend
 from ftcollect.robots.scene import Hole, ToolName
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import RayExecutor
 
 
 def _gains(lateral: float, axial: float, rotation: float) -> AdmittanceGains:
@@ -162,7 +165,9 @@ def run_episode(config: PidsConfig, spec: EpisodeSpec, out_dir: Path, backend: B
 
 
 def collect_pids(config: PidsConfig, out_dir: str | Path, backend: Backend, *, workers: int = 1,
-                 progress: Progress | None = None) -> RunSummary:
-    """Run all episodes (in `workers` processes) and return what they wrote."""
+                 progress: Progress | None = None, executor: RayExecutor | None = None) -> RunSummary:
+    """Run all episodes (in `workers` processes, or on `executor`'s Ray cluster) and return
+    what they wrote."""
     class_with_holes(config)
-    return collect(run_episode, "pids", config, out_dir, backend, workers=workers, progress=progress)
+    return collect(run_episode, "pids", config, out_dir, backend, workers=workers, progress=progress,
+                   executor=executor)

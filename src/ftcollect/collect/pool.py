@@ -3,20 +3,23 @@
 and SIGTERM stop the run under control (interrupt.py).
 
 Episodes are independent and seeded from (run seed, index) only, so the logs are the same
-bytes with any number of workers.
+bytes with any number of workers, and on a Ray cluster (`executor`, distributed/): there
+each episode is a task that writes its log on its own node and publishes it once closed to
+the run's destination, a shared directory or an object store URL.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import shutil
 import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing.context import BaseContext
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from ftcollect.collect import interrupt, tick_loop
 from ftcollect.collect.config import RecipeConfig
@@ -24,6 +27,10 @@ from ftcollect.collect.episode import EpisodeResult, EpisodeSpec, episode_specs,
 from ftcollect.errors import LogError
 from ftcollect.logfile import tap as live_tap
 from ftcollect.robot import Backend
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import Count, RayExecutor
+    from ftcollect.distributed.storage import Destination
 
 C = TypeVar("C", bound=RecipeConfig)
 # a recipe's episode: a module-level function (worker processes receive it by name)
@@ -71,14 +78,17 @@ def check_output(out_dir: Path, paths: Sequence[Path]) -> None:
 
 
 def collect(run_episode: RunEpisode[C], recipe: str, config: C, out_dir: str | Path, backend: Backend, *,
-            workers: int = 1, progress: Progress | None = None) -> RunSummary:
+            workers: int = 1, progress: Progress | None = None, executor: RayExecutor | None = None) -> RunSummary:
     """Check the output, then run every episode of `config` with the recipe's
-    `run_episode(config, spec, out_dir, backend)` in `workers` processes. `progress` is
-    called now and then with the frames recorded so far.
+    `run_episode(config, spec, out_dir, backend)` in `workers` processes, or with
+    `executor` one Ray task each (`out_dir` then a shared directory or an fsspec URL).
+    `progress` is called now and then with the frames recorded so far.
 
     Ctrl-C or SIGTERM (in this process or sent to the workers) stops the run under control
     (interrupt.py): the open episodes end "interrupted" with their logs whole, the others
     are not begun, and the summary says which signal stopped it."""
+    if executor is not None:
+        return _collect_ray(run_episode, recipe, config, out_dir, backend, executor, progress)
     out = Path(out_dir)
     specs = episode_specs(config.seed, config.frames, config.episode_frames)
     check_output(out, [log_path(out, recipe, config, s) for s in specs])
@@ -103,6 +113,45 @@ def collect(run_episode: RunEpisode[C], recipe: str, config: C, out_dir: str | P
         stopped_by = interrupt.requested()
     return RunSummary(episodes=results, wall_s=time.perf_counter() - begin, control_period=config.control_period,
                       interrupted=stopped_by, planned=len(specs))
+
+
+def _collect_ray(run_episode: RunEpisode[C], recipe: str, config: C, out_dir: str | Path, backend: Backend,
+                 executor: RayExecutor, progress: Progress | None) -> RunSummary:
+    """collect() on a Ray cluster: one task per episode (_ray_episode), the logs published to
+    `out_dir` once closed; what a killed publish left removed at the end."""
+    from ftcollect.distributed.storage import Destination
+
+    dest = Destination(out_dir)
+    specs = episode_specs(config.seed, config.frames, config.episode_frames)
+    names = [log_path(Path(), recipe, config, s).name for s in specs]
+    dest.check(names)
+    begin = time.perf_counter()
+    with interrupt.handle_signals():
+        results = executor.map(_ray_episode, [(run_episode, recipe, config, spec, dest, backend) for spec in specs],
+                               progress=progress, stop=interrupt.requested)
+        stopped_by = interrupt.requested()
+    dest.sweep(names)
+    return RunSummary(episodes=[r for r in results if r is not None], wall_s=time.perf_counter() - begin,
+                      control_period=config.control_period, interrupted=stopped_by, planned=len(specs))
+
+
+def _ray_episode(job: tuple[RunEpisode, str, RecipeConfig, EpisodeSpec, Destination, Backend],
+                 count: Count | None) -> EpisodeResult:
+    """One episode in a Ray worker: written in a staging directory of this node, published
+    once closed. Ray's cancel (the driver's Ctrl-C or SIGTERM) arrives as SIGINT, which ends
+    the episode "interrupted" at a period boundary, its log whole, as in a local run."""
+    run_episode, recipe, config, spec, dest, backend = job
+    staging = dest.staging(log_path(Path(), recipe, config, spec).name)
+    tick_loop.recorded = count
+    try:
+        with interrupt.handle_signals(escalate=False):
+            r = run_episode(config, spec, staging, backend)
+        if r.written:
+            r = replace(r, path=dest.publish(Path(r.path), Path(r.path).name))
+        return r
+    finally:
+        tick_loop.recorded = None
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def _run_pool(jobs: list, workers: int, counter: Any, results: list[EpisodeResult]) -> None:

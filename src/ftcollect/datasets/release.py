@@ -43,9 +43,10 @@ import shutil
 import warnings
 from collections import Counter, defaultdict
 from collections.abc import Callable, Sequence
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyarrow as pa
@@ -62,11 +63,14 @@ from ftcollect.logfile.recovery import RECOVERY_METADATA, recovered_from, salvag
 from ftcollect.planners.ik import ArmIK
 from ftcollect.planners.ik_classes import classify, load_ik_classes
 from ftcollect.robots.model import RobotModel
-from ftcollect.robots.scene import SceneConfig
+from ftcollect.robots.scene import SceneConfig, ToolName
 from ftcollect.robots.tool import ToolInfo
 from ftcollect.robots.urdf import UrdfArm
 from ftcollect.datasets.parquet import episode_table, moments, split_stats, write_split
 from ftcollect.schemas.frames import FRAME_FORMAT_VERSION, Q, QD
+
+if TYPE_CHECKING:
+    from ftcollect.distributed.executor import RayExecutor
 
 SPLITS = ("train", "validation", "test")
 MIN_EPISODES = 3             # per config: one for each split
@@ -123,14 +127,20 @@ def sha256_of(path: Path) -> str:
 _KINEMATICS: dict[tuple, ArmIK] = {}     # per (robot, tool): kinematics only, loaded once
 
 
+def _log_kinematics(description: str, tool: ToolName | None) -> ArmIK:
+    """The F/T frame's kinematics of a log's robot description (a name, or a description
+    directory: its files) and tool, loaded once per process."""
+    key = (description, tool)
+    if key not in _KINEMATICS:
+        _KINEMATICS[key] = ArmIK(RobotModel.load(SceneConfig(robot=description, tool=tool)), "ft_frame")
+    return _KINEMATICS[key]
+
+
 def _model_for(log: LogData, cache: dict) -> tuple[ArmIK, ToolInfo]:
     meta = log.metadata
     tool_meta = meta.get("tool") or {}
     key = (meta.get("description") or meta.get("robot", "vs060"), tool_meta.get("name"))
-    if key not in _KINEMATICS:
-        model = RobotModel.load(SceneConfig(robot=key[0], tool=key[1]))     # a description directory: its files
-        _KINEMATICS[key] = ArmIK(model, "ft_frame")
-    ik = cache.setdefault(key, _KINEMATICS[key])
+    ik = cache.setdefault(key, _log_kinematics(*key))
     tool = ToolInfo(name=tool_meta.get("name"), mass=float(tool_meta.get("mass", 0.0)),
                     com=np.asarray(tool_meta.get("com", [0, 0, 0]), dtype=float),
                     tip=np.asarray(tool_meta.get("tip", [0, 0, 0]), dtype=float))
@@ -637,10 +647,86 @@ def count_sentences(counts: dict[str, int]) -> list[str]:
     return out
 
 
+def _log_episode(f: Path, options: ConvertOptions, cache: dict, note: Warn) -> Episode | None:
+    """The episode of the log f, or None (said) for a log that holds no frame."""
+    try:
+        return episode_from_log(f, options, cache, note)
+    except EmptyLogError:
+        note(f"{f} was cut before its first chunk (~4 s of frames) reached the file: it holds no frame, "
+             "so it is left out; delete it")
+    except NoFramesError:
+        note(f"{f} holds no frame: its run stopped before its first recorded frame (`ftcollect info {f}` "
+             "says why), so it is left out")
+    return None
+
+
+def _bag_episodes(bag: Path, k: int, mapping: TopicMapping, options: ConvertOptions, note: Warn) -> list[Episode]:
+    """The episodes of the bag found under the k-th input, read with its mapping."""
+    out = episodes_from_bag(bag, mapping, options, note)
+    for e in out:
+        e.source["mapping"] = k
+    return out
+
+
+# a task of a distributed convert: ("log", path, options) or ("bag", path, input index, mapping, options)
+_Piece = tuple
+
+
+def _read_piece(piece: _Piece, count: object) -> tuple[list[Episode], list[str]]:
+    """One input read in a Ray task: its episodes (their kinematics left for the driver to
+    attach: a MuJoCo model is not sent back) and what it said, in order."""
+    said: list[str] = []
+    if piece[0] == "log":
+        _, f, options = piece
+        e = _log_episode(f, options, {}, said.append)
+        if e is not None:
+            e.source["sha256"] = sha256_of(f)
+        eps = [] if e is None else [e]
+    else:
+        _, bag, k, mapping, options = piece
+        eps = _bag_episodes(bag, k, mapping, options, said.append)
+    return [dataclasses.replace(e, kinematics=None) for e in eps], said
+
+
+def _read_on_ray(executor: RayExecutor, files: list[Path], bags: list[tuple[Path, int]], mappings: list[TopicMapping],
+                 options: ConvertOptions, note: Warn, step: ProgressCallback) -> list[Episode]:
+    """The inputs read as Ray tasks; the episodes and what was said in the inputs' order,
+    as a local convert has them."""
+    # the paths as given (what the warnings and the manifest say): on a cluster of several
+    # nodes, absolute paths of a file system every node mounts alike
+    pieces: list[_Piece] = [("log", f, options) for f in files] + [("bag", b, k, mappings[k], options) for b, k in bags]
+    finished = [0]
+
+    def done(index: int, result: tuple[list[Episode], list[str]]) -> None:
+        # the kinematics loaded here while the other inputs are still read
+        piece = pieces[index]
+        for e in result[0]:
+            e.kinematics = _kinematics_of(e, mappings[piece[2]] if piece[0] == "bag" else None)
+        finished[0] += 1
+        step(finished[0], len(pieces))
+    results = executor.map(_read_piece, pieces, done=done)
+    episodes: list[Episode] = []
+    for eps, said in results:
+        for message in said:
+            note(message)
+        episodes += eps
+    _check_duplicates([e for (eps, _), p in zip(results, pieces) if p[0] == "log" for e in eps],
+                      {episode_id(f): f for f in files})
+    return episodes
+
+
+def _kinematics_of(e: Episode, mapping: TopicMapping | None) -> Any:
+    """An episode's kinematics in this process, as episode_from_log or episodes_from_bag gave it."""
+    if mapping is not None:
+        return _bag_kinematics(mapping)
+    return _log_kinematics(e.source["description"], e.source["tool"])
+
+
 def convert(inputs: list[str | Path], name: str, version: str, registry: str | Path,
             options: ConvertOptions = ConvertOptions(), *,
             mapping: TopicMapping | Sequence[TopicMapping] | None = None,
-            progress: ProgressCallback | None = None, warn: Warn | None = None) -> ReleaseSummary:
+            progress: ProgressCallback | None = None, warn: Warn | None = None,
+            executor: RayExecutor | None = None) -> ReleaseSummary:
     """Convert ftcollect logs (files or directories of *.mcap and *.mcap.active) and, with a
     topic mapping, other robots' bags (rosbag2 directories, .mcap, ROS 1 .bag) into a release.
     Directories are searched at any depth; what is left out is said. `mapping`: one for every
@@ -649,7 +735,10 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
 
     progress(done, total) is called as the inputs are read (total: their number); warn(text)
     once per log salvaged and per config of fewer than three episodes (default: a
-    UserWarning). The warnings are in the summary and the manifest too."""
+    UserWarning). The warnings are in the summary and the manifest too.
+
+    `executor`: the inputs are read and derived in Ray tasks (one per log or bag, on paths
+    every node sees), the release written here once: the same bytes as without."""
     if not _SEMVER.match(version):
         raise ReleaseError(f"version {version!r} is not semantic (X.Y.Z)")
     if not re.match(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$", name):
@@ -687,27 +776,21 @@ def convert(inputs: list[str | Path], name: str, version: str, registry: str | P
     from concurrent.futures import ThreadPoolExecutor
 
     episodes: list[Episode] = []
-    with ThreadPoolExecutor(max_workers=1) as hasher:
-        digests = hasher.map(sha256_of, files)
-        for done, (f, digest) in enumerate(zip(files, digests), 1):
-            try:
-                e = episode_from_log(f, options, cache, note)
-            except EmptyLogError:
-                note(f"{f} was cut before its first chunk (~4 s of frames) reached the file: it holds no frame, "
-                     "so it is left out; delete it")
-            except NoFramesError:
-                note(f"{f} holds no frame: its run stopped before its first recorded frame (`ftcollect info {f}` "
-                     "says why), so it is left out")
-            else:
-                e.source["sha256"] = digest
-                episodes.append(e)
+    if executor is not None:
+        episodes = _read_on_ray(executor, files, bags, mappings, options, note, step)
+    else:
+        with ThreadPoolExecutor(max_workers=1) as hasher:
+            digests = hasher.map(sha256_of, files)
+            for done, (f, digest) in enumerate(zip(files, digests), 1):
+                e = _log_episode(f, options, cache, note)
+                if e is not None:
+                    e.source["sha256"] = digest
+                    episodes.append(e)
+                step(done, total)
+        _check_duplicates(episodes, {episode_id(f): f for f in files})
+        for done, (bag, k) in enumerate(bags, len(files) + 1):
+            episodes += _bag_episodes(bag, k, mappings[k], options, note)
             step(done, total)
-    _check_duplicates(episodes, {episode_id(f): f for f in files})
-    for done, (bag, k) in enumerate(bags, len(files) + 1):
-        for e in episodes_from_bag(bag, mappings[k], options, note):
-            e.source["mapping"] = k
-            episodes.append(e)
-        step(done, total)
     if not episodes:
         raise ReleaseError(f"no episode to convert: every input was left out ({said[-1] if said else 'no frames'})")
     ids = [e.id for e in episodes]

@@ -1,0 +1,211 @@
+"""Independent pieces of a run as Ray tasks: `RayExecutor`.
+
+One task per piece: a module-level function of ftcollect and picklable arguments (Ray's
+cloudpickle sends a function by its module and name, so every node needs the same
+ftcollect installed: README, "Past one machine"). The results come back in the pieces'
+order, whatever order they finish in.
+
+Faults. A task whose worker process dies (killed, out of memory, its node lost) is run
+again by Ray, up to RETRIES times (`max_retries`; the worker's death is said by Ray on the
+driver's stderr): what a task leaves behind must therefore be whole or nothing, and the
+callers see to it (a log is published under its final name only once it is closed:
+collect/pool.py, storage.py). An exception a task raises is not retried: it is the piece's
+error, raised here once the other tasks have stopped, as a local run raises it.
+
+Stopping. When `stop()` says so (Ctrl-C or SIGTERM on the driver, collect/interrupt.py)
+or a task has failed, every task is cancelled (`ray.cancel`, not forced): those not begun
+never begin (their result is None), and a running one gets SIGINT in its worker, which a
+recipe's episode records (interrupt.py) and ends "interrupted" at a period boundary, its log
+whole, as in a local run.
+
+Progress. A task is handed a `Count` (`value` under `get_lock()`, as the tick loop's
+multiprocessing counter); what it adds is sent every FLUSH_S to one counter actor, whose
+sum the driver polls.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from ftcollect.errors import ExecutorError
+
+RETRIES = 3            # runs of a task after the first, when its worker dies
+FLUSH_S = 0.5          # how often a task's progress reaches the driver
+POLL_S = 0.25          # how often the driver looks at the tasks, the progress and the stop request
+
+
+def _ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ExecutorError("--executor ray needs Ray: pip install 'ftcollect[ray]'") from exc
+    return ray
+
+
+class Count:
+    """A task's side of the progress counter: `value` (under `get_lock()`) is what the task
+    has counted; a thread sends what was added to the driver's counter every FLUSH_S, and
+    the rest when the task ends (`close`)."""
+
+    def __init__(self, actor: Any) -> None:
+        self.actor = actor
+        self.value = 0
+        self._sent = 0
+        self._lock = threading.Lock()
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._flush_every, daemon=True)
+        self._thread.start()
+
+    def get_lock(self) -> threading.Lock:
+        return self._lock
+
+    def _flush(self) -> Any:
+        with self._lock:
+            added, self._sent = self.value - self._sent, self.value
+        return self.actor.add.remote(added) if added else None
+
+    def _flush_every(self) -> None:
+        while not self._done.wait(FLUSH_S):
+            self._flush()
+
+    def close(self) -> None:
+        """The rest sent, and received before the task's result is (the driver's last poll
+        sees the whole count)."""
+        self._done.set()
+        self._thread.join()
+        last = self._flush()
+        if last is not None:
+            _ray().get(last)
+
+
+class _Counter:
+    """The driver's counter (a Ray actor): the sum of what every task has counted. A task
+    that was run again counts again; the driver shows the sum, never less than before."""
+
+    def __init__(self) -> None:
+        self.total = 0
+
+    def add(self, n: int) -> None:
+        self.total += n
+
+    def read(self) -> int:
+        return self.total
+
+
+def _preload(modules: tuple[str, ...]) -> None:
+    """Import `modules` in a worker (MuJoCo, Pinocchio, OMPL: ~1 s), before its first piece."""
+    import importlib
+
+    for m in modules:
+        importlib.import_module(m)
+
+
+def _task(fn: Callable[..., Any], item: Any, actor: Any) -> Any:
+    """A piece in its worker: fn(item, count), count None where there is no progress."""
+    count = None if actor is None else Count(actor)
+    try:
+        return fn(item, count)
+    finally:
+        if count is not None:
+            count.close()
+
+
+class RayExecutor:
+    """A Ray cluster for the duration of a `with`: the one at `address` (HOST:PORT of a
+    running cluster's head, `auto`, or ray://HOST:PORT for Ray Client), the one this process
+    is already connected to, or ("") the one RAY_ADDRESS names or else a local one started
+    with this machine's cores and stopped after. `preload`: modules every worker imports as
+    soon as the cluster is joined, while this process prepares the run (a worker of the
+    process pool inherits them by fork; a Ray worker is a fresh interpreter)."""
+
+    def __init__(self, address: str = "", *, preload: Sequence[str] = ()) -> None:
+        self.address = address
+        self.preload = tuple(preload)
+        self._connected_here = False
+        self._preloading: list[Any] = []
+
+    def __enter__(self) -> RayExecutor:
+        ray = _ray()
+        if not ray.is_initialized():
+            try:
+                ray.init(address=self.address or None, include_dashboard=False, logging_level=logging.WARNING)
+            except (ConnectionError, RuntimeError, ValueError) as exc:
+                where = f"at {self.address}" if self.address else "(RAY_ADDRESS, or a local one)"
+                raise ExecutorError(f"cannot start or reach a Ray cluster {where}: {exc}; start one with "
+                                    "`ray start --head` on its head node and pass --executor ray:HEAD:6379, or "
+                                    "--executor ray for a local one") from exc
+            self._connected_here = True
+        if self.preload:             # not waited for: the pieces queue behind them
+            task = ray.remote(num_cpus=1)(_preload)
+            self._preloading = [task.remote(self.preload) for _ in range(self.cpus)]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._connected_here:
+            _ray().shutdown()
+            self._connected_here = False
+
+    @property
+    def cpus(self) -> int:
+        """The cluster's CPUs: the tasks that run at once (one CPU each)."""
+        return max(1, int(_ray().cluster_resources().get("CPU", 1)))
+
+    def describe(self) -> str:
+        ray = _ray()
+        nodes = [n for n in ray.nodes() if n.get("Alive")]
+        return f"Ray {ray.__version__}, {len(nodes)} node(s), {self.cpus} CPU(s)"
+
+    def map(self, fn: Callable[[Any, Count | None], Any], items: Sequence[Any], *,
+            progress: Callable[[int], None] | None = None, done: Callable[[int, Any], None] | None = None,
+            stop: Callable[[], str | None] = lambda: None) -> list[Any]:
+        """fn(item, count) for every item as a Ray task; the results in the items' order (None
+        for a task cancelled before it began). `progress(total counted)` every POLL_S while
+        they run, `done(index, result)` as each finishes; `stop()` not None (a signal's name)
+        cancels them all, as does a task's error, which is then raised."""
+        ray = _ray()
+        from ray.exceptions import RayTaskError, TaskCancelledError
+
+        remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(_task)
+        actor = ray.remote(num_cpus=0)(_Counter).remote() if progress is not None else None
+        refs = [remote.remote(fn, item, actor) for item in items]
+        where = {ref: k for k, ref in enumerate(refs)}
+        results: list[Any] = [None] * len(refs)
+        pending = list(refs)
+        error: BaseException | None = None
+        cancelled = False
+        shown = 0
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
+                for ref in ready:
+                    k = where[ref]
+                    try:
+                        results[k] = ray.get(ref)
+                    except TaskCancelledError:
+                        results[k] = None
+                        continue
+                    except RayTaskError as exc:      # the task's own exception, as a local run raises it
+                        error = error or (exc.cause if isinstance(exc.cause, BaseException) else exc)
+                        continue
+                    if done is not None:
+                        done(k, results[k])
+                if progress is not None and actor is not None:
+                    shown = max(shown, ray.get(actor.read.remote()))
+                    progress(shown)
+                if not cancelled and (stop() is not None or error is not None):
+                    for ref in pending:
+                        ray.cancel(ref, force=False)
+                    cancelled = True
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+        if progress is not None and actor is not None:
+            progress(max(shown, ray.get(actor.read.remote())))
+        if error is not None:
+            raise error
+        return results
+
