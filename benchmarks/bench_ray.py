@@ -65,7 +65,7 @@ def main() -> None:
         tmp = Path(tmp_text)
         t0 = time.perf_counter()
         start = subprocess.run([str(BIN / "ray"), "start", "--head", f"--num-cpus={cores}", "--port=0",
-                                "--include-dashboard=false", f"--temp-dir={tmp / 'ray'}", "--disable-usage-stats"],
+                                "--include-dashboard=false", "--disable-usage-stats"],
                                capture_output=True, text=True)
         started_s = time.perf_counter() - t0
         found = re.search(r"ray start --address='([^']+)'", start.stdout + start.stderr)
