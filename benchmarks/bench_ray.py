@@ -10,9 +10,10 @@ without an address pays on every command) is timed once, apart.
 
 Ray's cost is mostly fixed per command (joining the cluster; its workers are fresh
 interpreters that import MuJoCo, Pinocchio and OMPL, where the pool's forked workers inherit
-them): the two sizes show it against a short and a long run.
+them): the two sizes show it against a short and a long run. convert, which is quick, is
+also timed on a larger collection (`--convert-hours`, collected once on the pool, untimed).
 
-    python benchmarks/bench_ray.py [--hours 1/6,1] [--episode-frames 6000] [--rounds 3]
+    python benchmarks/bench_ray.py [--hours 1/6,1] [--convert-hours 6] [--episode-frames 6000] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -51,6 +52,8 @@ def main() -> None:
     report = Report("bench_ray")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hours", default="1/6,1", help="robot time of each size, comma-separated (fractions allowed)")
+    ap.add_argument("--convert-hours", default="6", help="robot time of the larger collection convert is timed on "
+                                                          "(0: none)")
     ap.add_argument("--episode-frames", type=int, default=6000)
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
@@ -61,6 +64,7 @@ def main() -> None:
     ftcollect = [sys.executable, "-m", "ftcollect"]
     times: dict[tuple[int, str], list[float]] = {}
     same = True
+    big = 0
     with tempfile.TemporaryDirectory() as tmp_text:
         tmp = Path(tmp_text)
         t0 = time.perf_counter()
@@ -91,20 +95,35 @@ def main() -> None:
                         and files(tmp / "pool" / "reg") == files(tmp / "ray" / "reg")
                     for kind in ("pool", "ray"):
                         shutil.rmtree(tmp / kind)
+            big = int(round(float(Fraction(args.convert_hours)) * 360000))
+            if big:
+                run(*ftcollect, "fsds", "--ik-class", "1", "--frames", str(big), "--episode",
+                    f"{args.episode_frames / 100:g}s", "--seed", "1", "--workers", str(cores), "--out",
+                    str(tmp / "big" / "logs"))
+                for r in range(args.rounds):
+                    for kind in ("pool", "ray") if r % 2 == 0 else ("ray", "pool"):
+                        how = [] if kind == "pool" else ["--executor", f"ray:{address}"]
+                        times.setdefault((big, f"convert {kind}"), []).append(
+                            run(*ftcollect, "convert", str(tmp / "big" / "logs"), "--name", "b", "--version",
+                                "1.0.0", "--out", str(tmp / "big" / f"{kind}{r}"), *how))
+                    same = same and files(tmp / "big" / f"pool{r}") == files(tmp / "big" / f"ray{r}")
+                    shutil.rmtree(tmp / "big" / f"pool{r}")
+                    shutil.rmtree(tmp / "big" / f"ray{r}")
         finally:
             subprocess.run([str(BIN / "ray"), "stop", "--force"], capture_output=True)
     med = {k: statistics.median(v) for k, v in times.items()}
     report.print(f"{cores} cores; fsds on IK class 1 in episodes of {args.episode_frames} frames, then convert of its "
                  f"logs; each the ftcollect command as typed; median of {args.rounds} rounds, interleaved")
-    for frames in sizes:
+    for frames in sizes + ([big] if big else []):
         report.print(f"{frames} frames ({frames / 360000:.2g} h of robot time, {-(-frames // args.episode_frames)} "
                      "episodes):")
         for (n, label), values in times.items():
             if n == frames:
                 report.print(f"  {label}, s: " + " ".join(f"{v:.2f}" for v in values))
-        pool, on_ray = med[(frames, "fsds pool")], med[(frames, "fsds ray")]
-        report.print(f"  fsds: process pool ({cores} workers) {pool:.2f} s, Ray ({cores} CPUs) {on_ray:.2f} s "
-                     f"({100 * (on_ray / pool - 1):+.1f} %)")
+        if (frames, "fsds pool") in med:
+            pool, on_ray = med[(frames, "fsds pool")], med[(frames, "fsds ray")]
+            report.print(f"  fsds: process pool ({cores} workers) {pool:.2f} s, Ray ({cores} CPUs) {on_ray:.2f} s "
+                         f"({100 * (on_ray / pool - 1):+.1f} %)")
         here, there = med[(frames, "convert pool")], med[(frames, "convert ray")]
         report.print(f"  convert: this process {here:.2f} s, Ray {there:.2f} s ({100 * (there / here - 1):+.1f} %)")
     report.print(f"starting the local cluster (ray start --head): {started_s:.1f} s, once; `--executor ray` without an "

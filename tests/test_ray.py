@@ -30,10 +30,40 @@ from test_bags import MAPPING, _write  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def cluster():
+def s3_endpoint():
+    """An S3 server on loopback (moto's, the S3 REST protocol over HTTP), named to every
+    process by the environment (botocore's AWS_ENDPOINT_URL) before the cluster starts, so
+    that its workers reach it too; None where moto or s3fs is missing."""
+    import importlib.util
+
+    if importlib.util.find_spec("moto") is None or importlib.util.find_spec("s3fs") is None:
+        yield None
+        return
+    from moto.server import ThreadedMotoServer
+
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
+    server.start()
+    host, port = server.get_host_and_port()
+    env = {"AWS_ENDPOINT_URL": f"http://{host}:{port}", "AWS_ACCESS_KEY_ID": "test", "AWS_SECRET_ACCESS_KEY": "test",
+           "AWS_DEFAULT_REGION": "us-east-1"}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield env["AWS_ENDPOINT_URL"]
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        server.stop()
+
+
+@pytest.fixture(scope="module")
+def cluster(s3_endpoint):
     """A local Ray cluster of two CPUs for the module; the executor joins it (and leaves it
     running: it did not start it)."""
-    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning")
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="warning")   # never a running one
     try:
         yield
     finally:
@@ -82,6 +112,35 @@ def test_the_cli_runs_a_recipe_on_ray_and_refuses_what_does_not_fit(cluster, loc
                                   str(tmp_path / "no")])
     assert r.exit_code != 0 and "use local, ray" in r.output and "Traceback" not in r.output, r.output
     assert not (tmp_path / "no").exists()
+
+
+def test_an_address_where_no_cluster_answers_is_said_at_once(tmp_path):
+    import socket
+
+    with socket.socket() as s:                   # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    begin = time.perf_counter()
+    r = CliRunner().invoke(main, ["convert", str(tmp_path), "--name", "x", "--version", "1.0.0", "--out",
+                                  str(tmp_path / "reg"), "--executor", f"ray:127.0.0.1:{port}"])
+    assert r.exit_code == 1 and f"no Ray cluster answers at 127.0.0.1:{port}" in r.output, r.output
+    assert "Traceback" not in r.output and time.perf_counter() - begin < 10
+
+
+def test_logs_go_to_an_object_store_whole_under_their_final_names(cluster, s3_endpoint, local_logs):
+    if s3_endpoint is None:
+        pytest.skip("needs moto and s3fs (ftcollect's dev extra)")
+    import s3fs
+
+    fs = s3fs.S3FileSystem()
+    fs.mkdir("lab-bucket")
+    with RayExecutor() as executor:
+        summary = collect_fsds(CONFIG, "s3://lab-bucket/logs", sim_backend, executor=executor)
+    assert [e.path for e in summary.episodes] == [f"s3://lab-bucket/logs/{n}" for n in sorted(_files(local_logs))]
+    assert {p.rsplit("/", 1)[-1]: fs.cat_file(p) for p in fs.ls("lab-bucket/logs", refresh=True)} == _files(local_logs)
+    with pytest.raises(Exception, match=r"s3://lab-bucket/logs/fsds_ik1_s5_e0000.mcap exists"):
+        with RayExecutor() as executor:
+            collect_fsds(CONFIG, "s3://lab-bucket/logs", sim_backend, executor=executor)
 
 
 def _worker_writing(suffix: str) -> int | None:

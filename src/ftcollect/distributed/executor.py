@@ -113,6 +113,22 @@ def _task(fn: Callable[..., Any], item: Any, actor: Any) -> Any:
             count.close()
 
 
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A HOST:PORT address answers on TCP within timeout_s, or ExecutorError at once (Ray
+    itself retries an address that does not answer for minutes)."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return                        # "", auto, ray://: Ray's own connection
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise ExecutorError(f"no Ray cluster answers at {address} ({exc.strerror or exc}): start one there with "
+                            f"`ray start --head --port {port}`, or check the address (ray status on the head node "
+                            "prints it)") from exc
+
+
 class RayExecutor:
     """A Ray cluster for the duration of a `with`: the one at `address` (HOST:PORT of a
     running cluster's head, `auto`, or ray://HOST:PORT for Ray Client), the one this process
@@ -129,6 +145,7 @@ class RayExecutor:
 
     def __enter__(self) -> RayExecutor:
         ray = _ray()
+        _check_reachable(self.address)
         if not ray.is_initialized():
             try:
                 ray.init(address=self.address or None, include_dashboard=False, logging_level=logging.WARNING)

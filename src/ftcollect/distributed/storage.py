@@ -2,15 +2,16 @@
 file system: a path, or file:///PATH) or an object store URL that fsspec opens (s3://,
 gs://, az://, … with the file system's own package installed: s3fs, gcsfs, adlfs).
 
-A task writes its episode in a staging directory of its own node (`staging`), where the
-log is crash-safe as ever (NAME.mcap.active, renamed when closed), and only a closed log is
-published (`publish`): on a file system copied to a hidden `.NAME.mcap.part-ID` beside its
-final name, synced and renamed, so that a log is under its final name whole or not at all;
-to an object store uploaded under its final name, where an object appears only once its
-upload completes. A task killed mid-episode leaves its staging directory, which the task's
-next run on that node removes (`staging` is the same directory for the same episode), and
-at most a `.part-ID` file in the destination, which the driver removes when the run ends
-(`sweep`).
+A task writes its episode in a staging directory (`staging`), where the log is crash-safe
+as ever (NAME.mcap.active, renamed when closed), and only a closed log is published
+(`publish`), so that a log is under its final name whole or not at all. On a file system
+the staging directory is a hidden `.ftcollect-staging/` in the destination, and publishing
+is a rename (no copy: the same file system); to an object store, the staging directory is
+on the worker's node and publishing one upload under the final name, where an object
+appears only once its upload completes. A task killed mid-episode leaves its staging
+directory, which the task's next run removes (the same directory for the same episode on
+a file system; on the same node for an object store), and which the driver removes when
+the run ends (`sweep`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import Any
 from ftcollect.errors import ExecutorError, LogError
 
 ACTIVE = ".active"         # a log being written (logfile/format.py's ACTIVE_SUFFIX)
+STAGING = ".ftcollect-staging"      # a file-system destination's directory of the logs being written
 
 
 def _filesystem(where: str) -> tuple[Any, str]:
@@ -77,37 +79,35 @@ class Destination:
                                    "--out or --seed")
 
     def staging(self, name: str) -> Path:
-        """An empty directory on this node for the episode `name` to be written in: the same
-        one for the same destination and episode, emptied first (a killed run's leftovers)."""
-        key = hashlib.sha1(self.url.encode()).hexdigest()[:12]
-        d = Path(tempfile.gettempdir()) / "ftcollect-staging" / key / name
+        """An empty directory for the episode `name` to be written in: the same one for the
+        same destination and episode, emptied first (a killed run's leftovers)."""
+        if self.local:
+            d = Path(self.root) / STAGING / name
+        else:
+            key = hashlib.sha1(self.url.encode()).hexdigest()[:12]
+            d = Path(tempfile.gettempdir()) / "ftcollect-staging" / key / name
         shutil.rmtree(d, ignore_errors=True)
         d.mkdir(parents=True)
         return d
 
     def publish(self, local: Path, name: str) -> Path | str:
-        """The closed log `local` under its final `name`, whole or not at all; its location."""
-        final = f"{self.root}/{name}"
+        """The closed log `local` (in its staging directory) under its final `name`; its
+        location. A task run again after a publish it never reported writes the same bytes."""
         if self.local:
-            part = f"{self.root}/.{name}.part-{uuid.uuid4().hex}"
-            with open(local, "rb") as src, open(part, "wb") as dst:
-                shutil.copyfileobj(src, dst, 1 << 20)
-                dst.flush()
-                os.fsync(dst.fileno())
-            os.replace(part, final)   # a run again after a publish it never reported: the same bytes
+            os.replace(local, Path(self.root) / name)
         else:
-            self.fs.put_file(str(local), final)
+            self.fs.put_file(str(local), f"{self.root}/{name}")
         return self.location(name)
 
-    def sweep(self, names: Sequence[str]) -> int:
-        """Remove the `.NAME.part-ID` files a killed publish left of the logs `names`; how many."""
+    def sweep(self, names: Sequence[str]) -> None:
+        """Remove what killed tasks left of the logs `names` in the staging directory (and
+        the directory, once empty)."""
         if not self.local:
-            return 0                  # an upload cut short leaves no object
-        wanted = {f".{n}.part-" for n in names}
-        removed = 0
-        for entry in os.scandir(self.root):
-            if entry.name.startswith(".") and ".part-" in entry.name and \
-                    entry.name[:entry.name.index(".part-") + 6] in wanted:
-                os.unlink(entry.path)
-                removed += 1
-        return removed
+            return                    # on the workers' nodes: each task's next run empties its own
+        staging = Path(self.root) / STAGING
+        for n in names:
+            shutil.rmtree(staging / n, ignore_errors=True)
+        try:
+            staging.rmdir()
+        except OSError:
+            pass                      # not there, or another run's episodes are in it
