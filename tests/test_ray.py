@@ -210,6 +210,9 @@ def test_convert_on_ray_writes_the_release_a_local_convert_writes(cluster, local
     data = (local_logs / "fsds_ik1_s5_e0002.mcap").read_bytes()        # one log cut short: salvaged, said
     (inputs / "fsds_ik1_s5_e0002.mcap").unlink()
     (inputs / "fsds_ik1_s5_e0002.mcap.active").write_bytes(data[: len(data) * 2 // 3])
+    staged = inputs / ".ftcollect-staging" / "fsds_ik1_s5_e0001.mcap"        # what a killed run left: never read
+    staged.mkdir(parents=True)
+    (staged / "fsds_ik1_s5_e0001.mcap.active").write_bytes(data[: len(data) // 2])
     (tmp_path / "bags").mkdir()
     _write(tmp_path / "bags" / "robot.bag", ros1=True, seed=2)        # and another lab's bag
     (tmp_path / "mapping.toml").write_text(MAPPING)
@@ -225,6 +228,8 @@ def test_convert_on_ray_writes_the_release_a_local_convert_writes(cluster, local
         there = convert([inputs, tmp_path / "bags"], "r", "1.0.0", tmp_path / "ray", mapping=mapping,
                         warn=ray_said.append, executor=executor, progress=lambda d, t: steps.append((d, t)))
     assert any("was cut short" in s for s in local_said) and ray_said == local_said, local_said
+    assert any(s.startswith(f"left out: {inputs / '.ftcollect-staging'}: the episodes a distributed run")
+               for s in local_said)
     assert here.episodes == there.episodes and here.frames == there.frames
     assert _files(there.path) == _files(here.path)
     assert steps[0] == (0, 4) and steps[-1] == (4, 4)

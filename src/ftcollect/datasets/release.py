@@ -54,6 +54,7 @@ import pyarrow as pa
 from ftcollect import __version__
 from ftcollect.datasets.bags import BagData, TopicMapping, arm, clean_stream, read_bag
 from ftcollect.datasets.signals import DerivativeFilter, Differentiator
+from ftcollect.distributed.storage import STAGING as STAGING_DIR
 from ftcollect.errors import (EffortMismatchError, EmptyLogError, MappingError, NoFramesError, RecoveryError,
                               ReleaseError, TruncatedLogError)
 from ftcollect.logfile import (ACTIVE_SUFFIX, EffortQuantity, LogData, describe_effort, effort_record,
@@ -487,6 +488,11 @@ def _search(root: Path) -> tuple[list[Path], list[Path], list[str]]:
     for here, dirs, names in os.walk(root):
         d = Path(here)
         dirs.sort()
+        if STAGING_DIR in dirs:                               # a distributed run's unpublished episodes
+            dirs.remove(STAGING_DIR)
+            left.append(f"{d / STAGING_DIR}: the episodes a distributed run (--executor ray) is writing, or was "
+                        "when it was killed; each is published beside it once closed, so none in it is a log yet "
+                        "(delete it once no run writes there)")
         if (d / "metadata.yaml").is_file() and d != root:
             bags.append(d)                                    # a rosbag2 bag: its files are its own
             dirs[:] = []
