@@ -181,10 +181,10 @@ def test_a_worker_killed_mid_episode_is_run_again_and_every_episode_is_there_onc
 
 
 def test_a_stop_request_ends_the_open_episodes_interrupted_with_their_logs_whole(cluster, tmp_path):
-    config = FsdsConfig(ik_class=1, frames=12000, episode_frames=3000, seed=6)
+    config = FsdsConfig(ik_class=1, frames=18000, episode_frames=3000, seed=6)
     seen: list[int] = []
 
-    def interrupt_once_recording(frames: int) -> None:
+    def interrupt_once_recording(frames: int) -> None:        # (progress moves as episodes end)
         seen.append(frames)
         if frames > 0 and len([f for f in seen if f > 0]) == 1:
             os.kill(os.getpid(), signal.SIGINT)                # Ctrl-C on the driver
@@ -192,7 +192,7 @@ def test_a_stop_request_ends_the_open_episodes_interrupted_with_their_logs_whole
         summary = collect_fsds(config, tmp_path / "ray", sim_backend, executor=executor,
                                progress=interrupt_once_recording)
     assert summary.interrupted == "SIGINT"
-    assert len(summary.episodes) < 4                          # the episodes not begun never began
+    assert len(summary.episodes) < 6                          # the episodes not begun never began
     cut = [e for e in summary.episodes if e.stop_reason == "interrupted"]
     assert cut, [e.stop_reason for e in summary.episodes]
     for e in summary.written:

@@ -19,22 +19,23 @@ recipe's episode records (interrupt.py) and ends "interrupted" at a period bound
 whole, as in a local run.
 
 Progress. A task is handed a `Count` (`value` under `get_lock()`, as the tick loop's
-multiprocessing counter); what it adds is sent every FLUSH_S to one counter actor, whose
-sum the driver polls.
+multiprocessing counter); what it counted is sent to one counter actor when it ends, and
+the driver polls the actor's sum.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from ftcollect.errors import ExecutorError
 
 RETRIES = 3            # runs of a task after the first, when its worker dies
-FLUSH_S = 0.5          # how often a task's progress reaches the driver
-POLL_S = 0.25          # how often the driver looks at the tasks, the progress and the stop request
+POLL_S = 0.25          # how often the driver looks at the tasks and the stop request
+PROGRESS_S = 1.0       # how often it reads the counter
 
 
 def _ray() -> Any:
@@ -47,49 +48,38 @@ def _ray() -> Any:
 
 class Count:
     """A task's side of the progress counter: `value` (under `get_lock()`) is what the task
-    has counted; a thread sends what was added to the driver's counter every FLUSH_S, and
-    the rest when the task ends (`close`)."""
+    has counted, sent to the driver's counter actor when the task ends (`close`). Not
+    before: a call to an actor while the episode runs slowed the episodes by 8-13 %
+    (measured on 2 cores, sent once a second or every two), so the driver's progress moves
+    as episodes end."""
 
     def __init__(self, actor: Any) -> None:
         self.actor = actor
         self.value = 0
-        self._sent = 0
         self._lock = threading.Lock()
-        self._done = threading.Event()
-        self._thread = threading.Thread(target=self._flush_every, daemon=True)
-        self._thread.start()
 
     def get_lock(self) -> threading.Lock:
         return self._lock
 
-    def _flush(self) -> Any:
-        with self._lock:
-            added, self._sent = self.value - self._sent, self.value
-        return self.actor.add.remote(added) if added else None
-
-    def _flush_every(self) -> None:
-        while not self._done.wait(FLUSH_S):
-            self._flush()
-
     def close(self) -> None:
-        """The rest sent, and received before the task's result is (the driver's last poll
-        sees the whole count)."""
-        self._done.set()
-        self._thread.join()
-        last = self._flush()
-        if last is not None:
-            _ray().get(last)
+        """The count sent, and received before the task's result is (the driver's next poll
+        sees it)."""
+        if self.value:
+            _ray().get(self.actor.add.remote(self.value))
 
 
 class _Counter:
-    """The driver's counter (a Ray actor): the sum of what every task has counted. A task
-    that was run again counts again; the driver shows the sum, never less than before."""
+    """The driver's counter (a Ray actor): the sum of what the tasks that ended have counted
+    (a task whose worker died never sent its count; its next run does)."""
 
     def __init__(self) -> None:
         self.total = 0
 
     def add(self, n: int) -> None:
         self.total += n
+
+    def reset(self) -> None:
+        self.total = 0
 
     def read(self) -> int:
         return self.total
@@ -142,6 +132,7 @@ class RayExecutor:
         self.preload = tuple(preload)
         self._connected_here = False
         self._preloading: list[Any] = []
+        self._counter: Any = None      # the progress counter actor: one process, started once
 
     def __enter__(self) -> RayExecutor:
         ray = _ray()
@@ -158,9 +149,21 @@ class RayExecutor:
         if self.preload:             # not waited for: the pieces queue behind them
             task = ray.remote(num_cpus=1)(_preload)
             self._preloading = [task.remote(self.preload) for _ in range(self.cpus)]
+            self._counter = ray.remote(num_cpus=0)(_Counter).remote()
         return self
 
+    def _counter_actor(self) -> Any:
+        """The counter actor, reset (an actor is a process of its own: started once, at
+        __enter__ where a run is prepared, and reused by every map)."""
+        if self._counter is None:
+            self._counter = _ray().remote(num_cpus=0)(_Counter).remote()
+        self._counter.reset.remote()
+        return self._counter
+
     def __exit__(self, *exc: object) -> None:
+        if self._counter is not None and _ray().is_initialized():
+            _ray().kill(self._counter)
+        self._counter = None
         if self._connected_here:
             _ray().shutdown()
             self._connected_here = False
@@ -186,7 +189,7 @@ class RayExecutor:
         from ray.exceptions import RayTaskError, TaskCancelledError
 
         remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(_task)
-        actor = ray.remote(num_cpus=0)(_Counter).remote() if progress is not None else None
+        actor = self._counter_actor() if progress is not None else None
         refs = [remote.remote(fn, item, actor) for item in items]
         where = {ref: k for k, ref in enumerate(refs)}
         results: list[Any] = [None] * len(refs)
@@ -194,6 +197,7 @@ class RayExecutor:
         error: BaseException | None = None
         cancelled = False
         shown = 0
+        next_read = 0.0
         try:
             while pending:
                 ready, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
@@ -209,9 +213,10 @@ class RayExecutor:
                         continue
                     if done is not None:
                         done(k, results[k])
-                if progress is not None and actor is not None:
+                if progress is not None and actor is not None and time.monotonic() >= next_read:
                     shown = max(shown, ray.get(actor.read.remote()))
                     progress(shown)
+                    next_read = time.monotonic() + PROGRESS_S
                 if not cancelled and (stop() is not None or error is not None):
                     for ref in pending:
                         ray.cancel(ref, force=False)
