@@ -19,15 +19,14 @@ recipe's episode records (interrupt.py) and ends "interrupted" at a period bound
 whole, as in a local run.
 
 Progress. A task is handed a `Count` (`value` under `get_lock()`, as the tick loop's
-multiprocessing counter); what it counted is sent to one counter actor when it ends, and
-the driver polls the actor's sum.
+multiprocessing counter); what it counted comes back beside its result, and the driver
+sums it as the tasks end.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -35,7 +34,6 @@ from ftcollect.errors import ExecutorError
 
 RETRIES = 3            # runs of a task after the first, when its worker dies
 POLL_S = 0.25          # how often the driver looks at the tasks and the stop request
-PROGRESS_S = 1.0       # how often it reads the counter
 
 
 def _ray() -> Any:
@@ -47,42 +45,18 @@ def _ray() -> Any:
 
 
 class Count:
-    """A task's side of the progress counter: `value` (under `get_lock()`) is what the task
-    has counted, sent to the driver's counter actor when the task ends (`close`). Not
-    before: a call to an actor while the episode runs slowed the episodes by 8-13 %
-    (measured on 2 cores, sent once a second or every two), so the driver's progress moves
-    as episodes end."""
+    """A task's count for the driver's progress: `value` (under `get_lock()`, as the tick
+    loop's multiprocessing counter), returned beside the task's result. The driver's
+    progress therefore moves as pieces end: sending it while an episode ran (to a counter
+    actor, once a second or every two) slowed the episodes by 8-13 % on 2 cores, and the
+    actor is a process of its own to start."""
 
-    def __init__(self, actor: Any) -> None:
-        self.actor = actor
+    def __init__(self) -> None:
         self.value = 0
         self._lock = threading.Lock()
 
     def get_lock(self) -> threading.Lock:
         return self._lock
-
-    def close(self) -> None:
-        """The count sent, and received before the task's result is (the driver's next poll
-        sees it)."""
-        if self.value:
-            _ray().get(self.actor.add.remote(self.value))
-
-
-class _Counter:
-    """The driver's counter (a Ray actor): the sum of what the tasks that ended have counted
-    (a task whose worker died never sent its count; its next run does)."""
-
-    def __init__(self) -> None:
-        self.total = 0
-
-    def add(self, n: int) -> None:
-        self.total += n
-
-    def reset(self) -> None:
-        self.total = 0
-
-    def read(self) -> int:
-        return self.total
 
 
 def _preload(modules: tuple[str, ...]) -> None:
@@ -93,14 +67,10 @@ def _preload(modules: tuple[str, ...]) -> None:
         importlib.import_module(m)
 
 
-def _task(fn: Callable[..., Any], item: Any, actor: Any) -> Any:
-    """A piece in its worker: fn(item, count), count None where there is no progress."""
-    count = None if actor is None else Count(actor)
-    try:
-        return fn(item, count)
-    finally:
-        if count is not None:
-            count.close()
+def _task(fn: Callable[..., Any], item: Any) -> tuple[Any, int]:
+    """A piece in its worker: fn(item, count), and what it counted."""
+    count = Count()
+    return fn(item, count), count.value
 
 
 def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
@@ -132,7 +102,6 @@ class RayExecutor:
         self.preload = tuple(preload)
         self._connected_here = False
         self._preloading: list[Any] = []
-        self._counter: Any = None      # the progress counter actor: one process, started once
 
     def __enter__(self) -> RayExecutor:
         ray = _ray()
@@ -149,21 +118,9 @@ class RayExecutor:
         if self.preload:             # not waited for: the pieces queue behind them
             task = ray.remote(num_cpus=1)(_preload)
             self._preloading = [task.remote(self.preload) for _ in range(self.cpus)]
-            self._counter = ray.remote(num_cpus=0)(_Counter).remote()
         return self
 
-    def _counter_actor(self) -> Any:
-        """The counter actor, reset (an actor is a process of its own: started once, at
-        __enter__ where a run is prepared, and reused by every map)."""
-        if self._counter is None:
-            self._counter = _ray().remote(num_cpus=0)(_Counter).remote()
-        self._counter.reset.remote()
-        return self._counter
-
     def __exit__(self, *exc: object) -> None:
-        if self._counter is not None and _ray().is_initialized():
-            _ray().kill(self._counter)
-        self._counter = None
         if self._connected_here:
             _ray().shutdown()
             self._connected_here = False
@@ -178,45 +135,42 @@ class RayExecutor:
         nodes = [n for n in ray.nodes() if n.get("Alive")]
         return f"Ray {ray.__version__}, {len(nodes)} node(s), {self.cpus} CPU(s)"
 
-    def map(self, fn: Callable[[Any, Count | None], Any], items: Sequence[Any], *,
+    def map(self, fn: Callable[[Any, Count], Any], items: Sequence[Any], *,
             progress: Callable[[int], None] | None = None, done: Callable[[int, Any], None] | None = None,
             stop: Callable[[], str | None] = lambda: None) -> list[Any]:
         """fn(item, count) for every item as a Ray task; the results in the items' order (None
-        for a task cancelled before it began). `progress(total counted)` every POLL_S while
-        they run, `done(index, result)` as each finishes; `stop()` not None (a signal's name)
+        for a task cancelled before it began). `progress(total counted)` as they finish
+        (what the finished ones counted), `done(index, result)` too; `stop()` not None (a signal's name)
         cancels them all, as does a task's error, which is then raised."""
         ray = _ray()
         from ray.exceptions import RayTaskError, TaskCancelledError
 
         remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(_task)
-        actor = self._counter_actor() if progress is not None else None
-        refs = [remote.remote(fn, item, actor) for item in items]
+        refs = [remote.remote(fn, item) for item in items]
         where = {ref: k for k, ref in enumerate(refs)}
         results: list[Any] = [None] * len(refs)
         pending = list(refs)
         error: BaseException | None = None
         cancelled = False
-        shown = 0
-        next_read = 0.0
+        counted = 0
         try:
             while pending:
                 ready, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
                 for ref in ready:
                     k = where[ref]
                     try:
-                        results[k] = ray.get(ref)
+                        results[k], n = ray.get(ref)
                     except TaskCancelledError:
                         results[k] = None
                         continue
                     except RayTaskError as exc:      # the task's own exception, as a local run raises it
                         error = error or (exc.cause if isinstance(exc.cause, BaseException) else exc)
                         continue
+                    counted += n
                     if done is not None:
                         done(k, results[k])
-                if progress is not None and actor is not None and time.monotonic() >= next_read:
-                    shown = max(shown, ray.get(actor.read.remote()))
-                    progress(shown)
-                    next_read = time.monotonic() + PROGRESS_S
+                    if progress is not None:
+                        progress(counted)
                 if not cancelled and (stop() is not None or error is not None):
                     for ref in pending:
                         ray.cancel(ref, force=False)
@@ -225,8 +179,6 @@ class RayExecutor:
             for ref in pending:
                 ray.cancel(ref, force=True)
             raise
-        if progress is not None and actor is not None:
-            progress(max(shown, ray.get(actor.read.remote())))
         if error is not None:
             raise error
         return results
