@@ -182,15 +182,25 @@ def test_a_worker_killed_mid_episode_is_run_again_and_every_episode_is_there_onc
 
 def test_a_stop_request_ends_the_open_episodes_interrupted_with_their_logs_whole(cluster, tmp_path):
     config = FsdsConfig(ik_class=1, frames=18000, episode_frames=3000, seed=6)
-    seen: list[int] = []
+    staging = tmp_path / "ray" / ".ftcollect-staging"
+    sent = threading.Event()
+    done = threading.Event()
 
-    def interrupt_once_recording(frames: int) -> None:        # (progress moves as episodes end)
-        seen.append(frames)
-        if frames > 0 and len([f for f in seen if f > 0]) == 1:
-            os.kill(os.getpid(), signal.SIGINT)                # Ctrl-C on the driver
-    with RayExecutor() as executor:
-        summary = collect_fsds(config, tmp_path / "ray", sim_backend, executor=executor,
-                               progress=interrupt_once_recording)
+    def interrupt_with_two_recording() -> None:       # Ctrl-C on the driver while two episodes record
+        while not done.is_set() and not sent.is_set():
+            if len(list(staging.glob("*/*.mcap.active"))) >= 2:
+                os.kill(os.getpid(), signal.SIGINT)
+                sent.set()
+            time.sleep(0.01)
+    watcher = threading.Thread(target=interrupt_with_two_recording, daemon=True)
+    watcher.start()
+    try:
+        with RayExecutor() as executor:
+            summary = collect_fsds(config, tmp_path / "ray", sim_backend, executor=executor)
+    finally:
+        done.set()
+        watcher.join()
+    assert sent.is_set(), "two episodes were never seen recording at once"
     assert summary.interrupted == "SIGINT"
     assert len(summary.episodes) < 6                          # the episodes not begun never began
     cut = [e for e in summary.episodes if e.stop_reason == "interrupted"]

@@ -1033,38 +1033,42 @@ def convert_cmd(inputs: tuple[str, ...], name: str, version: str, registry: str,
                 cutoff: float, zero_phase: bool, no_tare: bool, mapping_files: tuple[str, ...],
                 executor: str | None) -> None:
     """Convert ftcollect logs (files or directories) into a versioned Parquet release."""
-    from ftcollect.datasets.release import ConvertOptions, convert
-    from ftcollect.datasets.signals import DerivativeFilter
-
     try:
         fractions = tuple(float(x) for x in split.split("/"))
     except ValueError as exc:
         raise click.BadParameter("--split is like 0.8/0.1/0.1") from exc
     if len(fractions) != 3:
         raise click.BadParameter("--split needs three fractions: train/validation/test")
-    options = ConvertOptions(split=(fractions[0], fractions[1], fractions[2]),
-                             derivative=DerivativeFilter(cutoff=cutoff, causal=not zero_phase),
-                             tare=not no_tare)
-    from ftcollect.datasets.bags import TopicMapping
-
     if len(mapping_files) not in (0, 1, len(inputs)):
         raise click.UsageError(f"{len(mapping_files)} --mapping for {len(inputs)} inputs: give one for every input, "
                                "or one per input in the inputs' order")
-    mapping = [TopicMapping.load(m) for m in mapping_files] or None
     from ftcollect.distributed import parse_executor
 
     address = parse_executor(executor)
-    if address is None:
-        _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
-            list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn)))
-        return
-    from ftcollect.distributed.executor import RayExecutor
 
-    with RayExecutor(address, preload=("ftcollect.datasets.release",)) as ray:
-        click.echo(f"convert: reading {len(inputs)} input(s) on {ray.describe()}")
+    def run(ray: Any) -> None:
+        from ftcollect.datasets.bags import TopicMapping
+        from ftcollect.datasets.release import ConvertOptions, convert
+        from ftcollect.datasets.signals import DerivativeFilter
+
+        options = ConvertOptions(split=(fractions[0], fractions[1], fractions[2]),
+                                 derivative=DerivativeFilter(cutoff=cutoff, causal=not zero_phase),
+                                 tare=not no_tare)
+        mapping = [TopicMapping.load(m) for m in mapping_files] or None
         _convert_summary(*_with_progress("convert", "logs", lambda progress, warn: convert(
             list(inputs), name, version, registry, options, mapping=mapping, progress=progress, warn=warn,
             executor=ray)))
+
+    if address is None:
+        run(None)
+        return
+    from ftcollect.distributed.executor import RayExecutor
+
+    # the cluster joined before this process imports the readers (SciPy, pyarrow, MuJoCo:
+    # ~2 s), so the workers' imports of them run meanwhile
+    with RayExecutor(address, preload=("ftcollect.datasets.release:warm_reader",)) as ray:
+        click.echo(f"convert: reading {len(inputs)} input(s) on {ray.describe()}")
+        run(ray)
 
 
 def _with_progress(label: str, unit: str, run: Any) -> tuple[Any, float]:

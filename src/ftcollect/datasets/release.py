@@ -694,6 +694,16 @@ def _read_piece(piece: _Piece, count: object) -> tuple[list[Episode], list[str]]
     return [dataclasses.replace(e, kinematics=None) for e in eps], said
 
 
+def warm_reader() -> None:
+    """A Ray worker's first-call costs of reading, paid while the driver prepares (the
+    executor's preload): pyarrow's lazy imports on its first array of numpy values (pandas,
+    where installed: ~0.4 s) and the ROS type store of the log's schemas."""
+    from ftcollect.schemas.ros import typestore
+
+    pa.array(np.zeros(1))
+    typestore()
+
+
 def _read_on_ray(executor: RayExecutor, files: list[Path], bags: list[tuple[Path, int]], mappings: list[TopicMapping],
                  options: ConvertOptions, note: Warn, step: ProgressCallback) -> list[Episode]:
     """The inputs read as Ray tasks; the episodes and what was said in the inputs' order,
@@ -710,7 +720,7 @@ def _read_on_ray(executor: RayExecutor, files: list[Path], bags: list[tuple[Path
             e.kinematics = _kinematics_of(e, mappings[piece[2]] if piece[0] == "bag" else None)
         finished[0] += 1
         step(finished[0], len(pieces))
-    results = executor.map(_read_piece, pieces, done=done)
+    results = executor.map(_read_piece, pieces, done=done, here=True)
     episodes: list[Episode] = []
     for eps, said in results:
         for message in said:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -60,11 +61,16 @@ class Count:
 
 
 def _preload(modules: tuple[str, ...]) -> None:
-    """Import `modules` in a worker (MuJoCo, Pinocchio, OMPL: ~1 s), before its first piece."""
+    """Import `modules` in a worker (MuJoCo, Pinocchio, OMPL, SciPy's signal package: ~1-2 s)
+    before its first piece; "module:function" also calls function() (what a piece's first
+    call would otherwise pay: pyarrow's lazy imports, a type store)."""
     import importlib
 
-    for m in modules:
-        importlib.import_module(m)
+    for entry in modules:
+        module, _, function = entry.partition(":")
+        loaded = importlib.import_module(module)
+        if function:
+            getattr(loaded, function)()
 
 
 def _task(fn: Callable[..., Any], item: Any) -> tuple[Any, int]:
@@ -95,7 +101,9 @@ class RayExecutor:
     is already connected to, or ("") the one RAY_ADDRESS names or else a local one started
     with this machine's cores and stopped after. `preload`: modules every worker imports as
     soon as the cluster is joined, while this process prepares the run (a worker of the
-    process pool inherits them by fork; a Ray worker is a fresh interpreter)."""
+    process pool inherits them by fork; a Ray worker is a fresh interpreter), and
+    "module:function" entries' function() called after; join before this process's own
+    heavy imports, so that the two overlap."""
 
     def __init__(self, address: str = "", *, preload: Sequence[str] = ()) -> None:
         self.address = address
@@ -137,49 +145,77 @@ class RayExecutor:
 
     def map(self, fn: Callable[[Any, Count], Any], items: Sequence[Any], *,
             progress: Callable[[int], None] | None = None, done: Callable[[int, Any], None] | None = None,
-            stop: Callable[[], str | None] = lambda: None) -> list[Any]:
+            stop: Callable[[], str | None] = lambda: None, here: bool = False) -> list[Any]:
         """fn(item, count) for every item as a Ray task; the results in the items' order (None
         for a task cancelled before it began). `progress(total counted)` as they finish
         (what the finished ones counted), `done(index, result)` too; `stop()` not None (a signal's name)
-        cancels them all, as does a task's error, which is then raised."""
+        cancels them all, as does a task's error, which is then raised.
+
+        `here`: until the first task has come back (the workers still starting and importing,
+        ~2-3 s), this process runs pieces itself, from the last one down, while the tasks
+        queue for the first ones: for pieces that are quick and pure (convert's reads), so
+        the driver's idle start-up is used. The tasks are then submitted a few per CPU at a
+        time, so that the pieces this process takes were never sent."""
         ray = _ray()
         from ray.exceptions import RayTaskError, TaskCancelledError
 
         remote = ray.remote(num_cpus=1, max_retries=RETRIES, retry_exceptions=False)(_task)
-        refs = [remote.remote(fn, item) for item in items]
-        where = {ref: k for k, ref in enumerate(refs)}
-        results: list[Any] = [None] * len(refs)
-        pending = list(refs)
+        results: list[Any] = [None] * len(items)
+        queue = deque(range(len(items)))         # not yet submitted
+        window = 2 * self.cpus if here else len(items)
+        running: dict[Any, int] = {}             # submitted: ref -> index
+        warming = here
         error: BaseException | None = None
         cancelled = False
         counted = 0
+
+        def finished(k: int, result: Any, n: int) -> None:
+            nonlocal counted
+            results[k] = result
+            counted += n
+            if done is not None:
+                done(k, result)
+            if progress is not None:
+                progress(counted)
+
         try:
-            while pending:
-                ready, pending = ray.wait(pending, num_returns=len(pending), timeout=POLL_S)
+            while running or queue:
+                if not cancelled:
+                    while queue and len(running) < window:
+                        k = queue.popleft()
+                        running[remote.remote(fn, items[k])] = k
+                idle = warming and bool(queue) and not cancelled
+                ready: list[Any] = []
+                if running:                          # the first to end, then all that have
+                    ready, rest = ray.wait(list(running), num_returns=1, timeout=0 if idle else POLL_S)
+                    if ready and rest:
+                        ready += ray.wait(rest, num_returns=len(rest), timeout=0)[0]
                 for ref in ready:
-                    k = where[ref]
+                    k = running.pop(ref)
+                    warming = False
                     try:
-                        results[k], n = ray.get(ref)
+                        result, n = ray.get(ref)
                     except TaskCancelledError:
-                        results[k] = None
                         continue
                     except RayTaskError as exc:      # the task's own exception, as a local run raises it
                         error = error or (exc.cause if isinstance(exc.cause, BaseException) else exc)
                         continue
-                    counted += n
-                    if done is not None:
-                        done(k, results[k])
-                    if progress is not None:
-                        progress(counted)
+                    finished(k, result, n)
+                if idle and not ready:
+                    k = queue.pop()
+                    try:
+                        finished(k, *_task(fn, items[k]))
+                    except Exception as exc:         # as a task's error
+                        error = error or exc
                 if not cancelled and (stop() is not None or error is not None):
-                    for ref in pending:
+                    queue.clear()                    # never begun: None
+                    for ref in running:
                         ray.cancel(ref, force=False)
                     cancelled = True
         except BaseException:
-            for ref in pending:
+            for ref in running:
                 ray.cancel(ref, force=True)
             raise
         if error is not None:
             raise error
         return results
-
