@@ -127,9 +127,15 @@ DIFFERENCES = """\
   the tare; the paper's figures show its estimators on one run. The simulated hand guides
   with random strokes of 3-15 N at the tip; a person guides differently. The insertion is
   several trials at misalignments up to 2 mm and 5 degrees; the paper reports one.
-- **Estimate tare.** The paper's controller uses the estimate as it comes; the rows
-  "estimate tared" close the loop on the estimate less its mean over the tare hold (where
-  the external wrench is zero), as the F/T sensor's bias is removed."""
+- **The estimate in the loop.** The paper does not say whether its controller filtered the
+  estimate. Ours closes the loop on a network's estimate low-passed by the network's own
+  derivative filter (3rd-order Butterworth, 10 Hz, causal; the GMO's as it comes: it uses
+  no q̈): above that cutoff the currents' share of the arm's own acceleration is not
+  cancelled by the filtered q̈ and reads as a wrench. The rows "estimate unfiltered" are the
+  insertion closed on the estimate as it comes. The tables score the estimate as it comes.
+- **Estimate tare.** The rows "estimate tared" close the loop on the estimate less its
+  mean over the tare hold (where the external wrench is zero), as the F/T sensor's bias is
+  removed."""
 
 
 def label_of(kind: str, hidden: int) -> str:
@@ -320,6 +326,9 @@ class Study:
         for experiment in ("spiral", "insert"):
             config, run, keys = plan[experiment]
             plan[f"{experiment}-tared"] = (replace(config, tare_estimate=True), run, keys)
+        # the insertion with the networks' estimates as they come (not low-passed in their band)
+        config, run, _ = plan["insert"]
+        plan["insert-unfiltered"] = (replace(config, smooth_estimate=False), run, ["csds+pids", "csds+pids+aug"])
         # the insertion's tolerance: the loop closed on the sensor plus white noise (N, Nm), what
         # an unbiased estimator of that error would do
         noise = [(0.0, 0.05), (0.0, 0.1), (0.0, 0.2), (1.5, 0.0), (1.5, 0.1)]
@@ -330,7 +339,7 @@ class Study:
             arts = tuple(str(_artefact(models[k])) for k in keys)
             labels = tuple(names_of(k) for k in keys)
             runs = [(c, (0.0, 0.0)) for c in (["none"] if experiment == "free-motion" else [SENSOR, *labels])]
-            if experiment.endswith("-tared"):
+            if experiment.endswith(("-tared", "-unfiltered")):
                 runs = [(c, (0.0, 0.0)) for c in labels]     # the sensor's run is the one above
             if experiment == "insert-tolerance":
                 runs = [(SENSOR, n) for n in noise]
@@ -346,7 +355,7 @@ class Study:
                 summary = self.stage(f"{experiment} ({label})", lambda: run(c, dest, self.backend, workers=2))
                 if summary.interrupted:
                     raise SystemExit(f"interrupted by {summary.interrupted}: run the same command again to resume")
-            report(where, experiment.removesuffix("-tared").removesuffix("-tolerance"))
+            report(where, experiment.removesuffix("-tared").removesuffix("-tolerance").removesuffix("-unfiltered"))
         for experiment in plan:
             self.facts[experiment] = json.loads((self.out / "experiments" / experiment / "outcome.json").read_text())
             self.facts[f"{experiment} table"] = _read_table(self.out / "experiments" / experiment / "rmse_all.csv")
@@ -453,7 +462,8 @@ def write_paper(study: Study) -> str:
                       "fine-tuned model reached 18 mm, the CSDS fine-tuned one got stuck at 12 mm (Sec. V-D).", "",
                       "| in the loop | reached 18 mm | depth per trial (mm) | ended |", "|---|---:|---|---|"]
             for name, run in [*outcome.items(), *((f"{k}, estimate tared", v)
-                                                  for k, v in f["insert-tared"]["runs"].items())]:
+                                                  for k, v in f["insert-tared"]["runs"].items()),
+                              *((f"{k}, estimate unfiltered", v) for k, v in f["insert-unfiltered"]["runs"].items())]:
                 eps = run["episodes"]
                 depths = ", ".join("-" if e.get("depth_mm") is None else f"{e['depth_mm']:.1f}" for e in eps)
                 ends = ", ".join(e.get("outcome") or ("safety stop" if e.get("stop") else "-") for e in eps)

@@ -182,6 +182,10 @@ def test_an_experiment_says_what_to_do_with_a_run_not_exported_or_an_out_in_use(
     r = _experiment(runs, "guide", tmp_path / "d", "--control-rate", "125", estimators=("gmo",))
     assert r.exit_code == 1 and "10 ms apart (100 Hz)" in r.output and "8 ms period" in r.output, r.output
     assert not list((tmp_path / "d").rglob("*.mcap"))
+    # a loop on a network's unfiltered estimate is a comparison on the simulator, never a real arm's
+    r = _experiment(runs, "insert", tmp_path / "e", "--unfiltered-estimate", "--robot", "bcap://127.0.0.1",
+                    "--ft", "netft://127.0.0.1", estimators=("mlp256",))
+    assert r.exit_code == 2 and "--unfiltered-estimate is a comparison on the simulator" in r.output, r.output
 
 
 def test_the_spiral_is_archimedean_at_constant_speed():
@@ -225,6 +229,32 @@ def test_the_loop_steps_an_estimator_once_per_recorded_frame(sphere):
     source.observed = True                  # stepped by a loop: the controller only reads
     new = RobotState(stamp=99.0, position=q, current=np.zeros(6), wrench=None)
     assert source.wrench(new, np.eye(3))[0] == 5 and Counting.steps == 5
+
+
+def test_the_controller_gets_a_networks_estimate_low_passed_in_its_band_and_the_observers_as_it_comes(runs):
+    from ftcollect.datasets.signals import DerivativeFilter
+    from ftcollect.estimators import Estimator
+    from ftcollect.robot import RobotState
+
+    assert Estimator(runs / "mlp256" / "estimator.onnx").band == DerivativeFilter()     # the release's 10 Hz
+    assert Estimator(runs / "gmo" / "observer.json").band is None                       # no q̈: its own gain
+
+    class Swinging(ZeroEstimator):
+        """3 N on every axis, plus a 20 N swing at 45 Hz (the unfiltered loop's limit cycle)."""
+        band, period, k = DerivativeFilter(), 0.01, 0
+
+        def step(self, q, current):
+            self.k += 1
+            return np.full(6, 3.0 + 20.0 * np.sin(2 * np.pi * 45.0 * self.k * self.period))
+
+    q = np.zeros(6)
+    for smooth, swing in ((True, 0.5), (False, 19.0)):
+        source = EstimatorWrenchSource(Swinging(), smooth=smooth)
+        got = np.array([source.wrench(RobotState(k * 0.01, q, np.zeros(6), None), np.eye(3))[2] for k in range(300)])
+        assert abs(got[100:].mean() - 3.0) < 0.3
+        assert (np.abs(got[100:] - 3.0).max() < swing) == smooth, np.abs(got[100:] - 3.0).max()
+        raw = 3.0 + 20.0 * np.sin(2 * np.pi * 45.0 * 300 * 0.01)
+        assert source.latest[2] == pytest.approx(raw)                  # what the experiments score: as it came
 
 
 def test_tare_estimate_takes_the_hold_mean_off_the_loop_estimate(runs, tmp_path):

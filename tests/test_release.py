@@ -15,7 +15,7 @@ from ftcollect.cli import main
 from ftcollect.collect.fsds import FsdsConfig, collect_fsds
 from ftcollect.logfile import read_log
 from ftcollect.datasets.release import ReleaseError, assign_splits, convert
-from ftcollect.datasets.signals import DerivativeFilter, Differentiator
+from ftcollect.datasets.signals import DerivativeFilter, Differentiator, LowPass
 from ftcollect.robots import RobotModel, SceneConfig
 from ftcollect.schemas.frames import CURRENT, QD, QDD, Q, Q_CMD, TRUE_WRENCH, WRENCH
 from ftcollect.sim.backend import sim_backend
@@ -146,6 +146,20 @@ def test_differentiator_online_equals_offline():
     np.testing.assert_array_equal(np.array([s[1] for s in steps]), a)
     # a causal 10 Hz filter tracks a 0.7 rad/s sine's derivative with a small lag
     np.testing.assert_allclose(v[300:, 0], 0.7 * np.cos(0.7 * t[300:]), atol=0.05)
+
+
+def test_the_low_pass_is_the_derivative_filters_butterworth_one_sample_at_a_time():
+    from scipy.signal import butter, sosfilt
+
+    x = np.random.default_rng(0).normal(size=(500, 6))
+    lp = LowPass(0.01, 6, DerivativeFilter(cutoff=10.0, order=3))
+    online = np.array([lp.step(row) for row in x])
+    np.testing.assert_allclose(online, sosfilt(butter(3, 10.0, fs=100.0, output="sos"), x, axis=0), atol=1e-12)
+    t = np.arange(1000) * 0.01
+    for hz, gain in ((0.5, 1.0), (45.0, 0.0)):         # passes the slow, stops a 45 Hz swing
+        lp = LowPass(0.01, 1)
+        y = np.array([lp.step(np.array([np.sin(2 * np.pi * hz * tk)])) for tk in t])[500:, 0]
+        assert abs(np.abs(y).max() - gain) < 0.02, (hz, np.abs(y).max())
 
 
 def test_a_log_cut_short_is_salvaged_with_a_warning_and_counted_in_frames(tmp_path):

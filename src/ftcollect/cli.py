@@ -667,6 +667,10 @@ def _experiment_options(tool: str):
                      help="Close the loop on the estimate less its mean over the tare hold (where the external "
                           "wrench is zero), as the F/T sensor's bias is removed; the tables score the estimate "
                           "itself."),
+        click.option("--unfiltered-estimate", is_flag=True,
+                     help="Close the loop on a network's estimate as it comes, not low-passed by its derivative "
+                          "filter (its band: above it the arm's own acceleration reads as a wrench, and an "
+                          "admittance loop on it can oscillate): a comparison, not for a real arm."),
         click.option("--sensor-noise", default=None, metavar="N,NM", callback=_sensor_noise,
                      help="The sensor's run with white noise of these std added per force (N) and torque (Nm) axis: "
                           "what an unbiased estimator of that error would do in the loop, the task's tolerance "
@@ -708,6 +712,10 @@ def _run_experiment_live(name: str, config_type: Any, collect: Any, common: dict
         raise click.UsageError(f"--out {out} is not empty: an experiment writes into an empty directory")
     specs = [s for s in common.pop("estimators")]
     options["tare_estimate"] = common.pop("tare_estimate")
+    options["smooth_estimate"] = not common.pop("unfiltered_estimate")
+    if not options["smooth_estimate"] and common["robot"] != "sim":
+        raise click.UsageError("--unfiltered-estimate is a comparison on the simulator: an admittance loop on a "
+                               "network's unfiltered estimate can oscillate; leave it out on a real arm")
     noise = common.pop("sensor_noise")
     if any(noise) and name == "free-motion":
         raise click.UsageError("--sensor-noise is for the force-controlled experiments (spiral, guide, insert): free "

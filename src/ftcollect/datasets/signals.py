@@ -82,11 +82,34 @@ class Differentiator:
         return v, self._section_step(a_raw, self._za)
 
     def _section_step(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-        """One sample through the cascade, transposed direct form II, as sosfilt computes it
-        (z is sosfilt's zi layout, updated in place); per sample, cheaper than a sosfilt call."""
-        for s, (b0, b1, b2, _, a1, a2) in enumerate(self._sections):
-            y = b0 * x + z[s, 0]
-            z[s, 0] = b1 * x - a1 * y + z[s, 1]
-            z[s, 1] = b2 * x - a2 * y
-            x = y
-        return x
+        return _cascade_step(self._sections, x, z)
+
+
+def _cascade_step(sections: list[tuple[float, ...]], x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """One sample through a cascade of second-order sections, transposed direct form II, as
+    sosfilt computes it (z is sosfilt's zi layout, updated in place); per sample, cheaper
+    than a sosfilt call."""
+    for s, (b0, b1, b2, _, a1, a2) in enumerate(sections):
+        y = b0 * x + z[s, 0]
+        z[s, 0] = b1 * x - a1 * y + z[s, 1]
+        z[s, 1] = b2 * x - a2 * y
+        x = y
+    return x
+
+
+class LowPass:
+    """The derivative filter's Butterworth low-pass (DerivativeFilter's cutoff and order),
+    causal, one sample of `dim` values at a time, starting at rest: what the sensorless
+    force loop smooths an estimate with (estimators/wrench_source.py)."""
+
+    def __init__(self, dt: float, dim: int, config: DerivativeFilter = DerivativeFilter()) -> None:
+        if not 0.0 < config.cutoff < 0.5 / dt:
+            raise SignalError(f"cutoff {config.cutoff} Hz must be between 0 and the Nyquist frequency "
+                              f"{0.5 / dt:g} Hz of the {dt * 1e3:g} ms frames")
+        sos = butter(config.order, config.cutoff, btype="low", fs=1.0 / dt, output="sos")
+        self.config = config
+        self._sections = [tuple(float(c) for c in row) for row in sos]
+        self._z = np.zeros((len(self._sections), 2, dim))
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        return _cascade_step(self._sections, np.asarray(x, dtype=float), self._z)

@@ -144,6 +144,15 @@ class Estimator:
                 f"ratio. Use a model trained on {said(have)} (a release of this robot's logs), or a robot whose effort "
                 f"is the {EFFORT_NAMES[self.effort_quantity]}")
 
+    @property
+    def band(self) -> DerivativeFilter | None:
+        """The filter that bounds the band its estimate is a wrench estimate in: its q̇ and
+        q̈ come through the derivative filter (a low-pass at `cutoff`) while the currents
+        come unfiltered, so above the cutoff the currents' share of the arm's own
+        acceleration is not cancelled and reads as an external wrench. None for the
+        momentum observer, which uses no q̈ (its own gain is its bandwidth)."""
+        return None if self._observer is not None else self.filter
+
     def reset(self) -> None:
         """Forget the past: derivatives at rest, LSTM state zero, CNN window empty."""
         self._diff = Differentiator(self.period, 6, self.filter)

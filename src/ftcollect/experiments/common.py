@@ -37,6 +37,9 @@ class Estimators:
     # the loop's estimate less its mean over the tare hold (the external wrench is zero there,
     # as the F/T sensor's tare takes it), as the sensor's bias is removed
     tare_estimate: bool = False
+    # the loop's estimate low-passed in the estimator's band (EstimatorWrenchSource); False:
+    # as it comes, which a network's estimate in an admittance loop is not safe to be
+    smooth_estimate: bool = True
     # (N, Nm): the loop closed on the sensor plus white Gaussian noise of these std per force
     # and torque axis, fresh each frame: what an unbiased estimator of that error would give;
     # the task's tolerance to estimation error, measured (the sensor's own run when zero)
@@ -55,7 +58,8 @@ def observe(ep: Episode, config: Estimators) -> Trace:
     """The episode's frames kept, the estimator closing the loop stepped on each as it comes
     (the others over them after the episode: Trace.finish)."""
     online = (config.controller,) if config.controller in config.labels else ()
-    trace = Trace(ep.robot, sources(config.estimators, config.labels, ep.robot), ep.reference, online)
+    trace = Trace(ep.robot, sources(config.estimators, config.labels, ep.robot, smooth=config.smooth_estimate),
+                  ep.reference, online)
     ep.loop.observers.append(trace)
     return trace
 

@@ -77,6 +77,8 @@ def check_period(artefacts: tuple[str, ...], labels: tuple[str, ...], period: fl
                 f"--control-rate {1 / trained:g} where the robot allows it")
 
 
-def sources(artefacts: tuple[str, ...], labels: tuple[str, ...], robot: Robot) -> dict[str, EstimatorWrenchSource]:
-    """label -> a wrench source on each estimator, checked against the robot's effort."""
-    return {label: EstimatorWrenchSource(load(a), robot) for label, a in zip(labels, artefacts)}
+def sources(artefacts: tuple[str, ...], labels: tuple[str, ...], robot: Robot, *,
+            smooth: bool = True) -> dict[str, EstimatorWrenchSource]:
+    """label -> a wrench source on each estimator, checked against the robot's effort; what
+    it hands the controller low-passed in the estimator's band unless `smooth` is False."""
+    return {label: EstimatorWrenchSource(load(a), robot, smooth=smooth) for label, a in zip(labels, artefacts)}
