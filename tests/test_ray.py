@@ -9,6 +9,7 @@ import os
 import signal
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -155,26 +156,36 @@ def _worker_writing(suffix: str) -> int | None:
     return None
 
 
-@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="finds the worker through /proc")
-def test_a_worker_killed_mid_episode_is_run_again_and_every_episode_is_there_once(cluster, local_logs, tmp_path):
-    killed: list[int] = []
-    stop = threading.Event()
+def _collect_acting_once(config: FsdsConfig, out: Path, act: Callable[[], bool]) -> tuple[object, bool]:
+    """collect_fsds on Ray while a thread polls act() until it says it acted (True); the
+    summary, and whether it acted."""
+    acted, done = threading.Event(), threading.Event()
 
-    def kill_the_second_episodes_worker() -> None:      # once it has written part of its log
-        while not stop.is_set() and not killed:
-            pid = _worker_writing("fsds_ik1_s5_e0001.mcap.active")
-            if pid is not None and pid != os.getpid():
-                os.kill(pid, signal.SIGKILL)
-                killed.append(pid)
+    def poll() -> None:
+        while not done.is_set() and not acted.is_set():
+            if act():
+                acted.set()
             time.sleep(0.005)
-    killer = threading.Thread(target=kill_the_second_episodes_worker, daemon=True)
-    killer.start()
+    watcher = threading.Thread(target=poll, daemon=True)
+    watcher.start()
     try:
         with RayExecutor() as executor:
-            summary = collect_fsds(CONFIG, tmp_path / "ray", sim_backend, executor=executor)
+            summary = collect_fsds(config, out, sim_backend, executor=executor)
     finally:
-        stop.set()
-        killer.join()
+        done.set()
+        watcher.join()
+    return summary, acted.is_set()
+
+
+@pytest.mark.skipif(not Path("/proc/self/fd").is_dir(), reason="finds the worker through /proc")
+def test_a_worker_killed_mid_episode_is_run_again_and_every_episode_is_there_once(cluster, local_logs, tmp_path):
+    def kill_the_second_episodes_worker() -> bool:      # once it has written part of its log
+        pid = _worker_writing("fsds_ik1_s5_e0001.mcap.active")
+        if pid is None or pid == os.getpid():
+            return False
+        os.kill(pid, signal.SIGKILL)
+        return True
+    summary, killed = _collect_acting_once(CONFIG, tmp_path / "ray", kill_the_second_episodes_worker)
     assert killed, "the episode's worker was never seen writing its log"
     assert [e.index for e in summary.episodes] == [0, 1, 2]
     assert _files(tmp_path / "ray") == _files(local_logs)      # once each, whole, nothing half-written beside
@@ -183,24 +194,14 @@ def test_a_worker_killed_mid_episode_is_run_again_and_every_episode_is_there_onc
 def test_a_stop_request_ends_the_open_episodes_interrupted_with_their_logs_whole(cluster, tmp_path):
     config = FsdsConfig(ik_class=1, frames=18000, episode_frames=3000, seed=6)
     staging = tmp_path / "ray" / ".ftcollect-staging"
-    sent = threading.Event()
-    done = threading.Event()
 
-    def interrupt_with_two_recording() -> None:       # Ctrl-C on the driver while two episodes record
-        while not done.is_set() and not sent.is_set():
-            if len(list(staging.glob("*/*.mcap.active"))) >= 2:
-                os.kill(os.getpid(), signal.SIGINT)
-                sent.set()
-            time.sleep(0.01)
-    watcher = threading.Thread(target=interrupt_with_two_recording, daemon=True)
-    watcher.start()
-    try:
-        with RayExecutor() as executor:
-            summary = collect_fsds(config, tmp_path / "ray", sim_backend, executor=executor)
-    finally:
-        done.set()
-        watcher.join()
-    assert sent.is_set(), "two episodes were never seen recording at once"
+    def interrupt_with_two_recording() -> bool:       # Ctrl-C on the driver while two episodes record
+        if len(list(staging.glob("*/*.mcap.active"))) < 2:
+            return False
+        os.kill(os.getpid(), signal.SIGINT)
+        return True
+    summary, sent = _collect_acting_once(config, tmp_path / "ray", interrupt_with_two_recording)
+    assert sent, "two episodes were never seen recording at once"
     assert summary.interrupted == "SIGINT"
     assert len(summary.episodes) < 6                          # the episodes not begun never began
     cut = [e for e in summary.episodes if e.stop_reason == "interrupted"]
